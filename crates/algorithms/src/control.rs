@@ -16,7 +16,7 @@ use nalgebra::{Isometry3, Quaternion, UnitQuaternion, Vector3, Vector6};
 use otodrill_geometry::quaternion::hemisphere;
 
 /// Gains of the two PI controllers (per cycle output = kp e + ki ∫ e dt).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PiGains {
     pub kp_position: f64,
     pub ki_position_per_s: f64,
@@ -25,7 +25,7 @@ pub struct PiGains {
 }
 
 /// Limits of one cycle's command and of the integrators.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PiLimits {
     pub max_step_mm: f64,
     pub max_step_rad: f64,

@@ -14,7 +14,7 @@ use nalgebra::{Isometry3, Translation3};
 use otodrill_geometry::quaternion::slerp;
 
 /// Parameters of [`PatientFilter`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct PatientFilterParams {
     /// Eq. 7, weight of the previous value: static (heavy) and moving (light).
     pub static_alpha: f64,

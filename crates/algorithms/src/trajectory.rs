@@ -18,7 +18,7 @@ pub enum TrajectoryError {
 }
 
 /// A planned straight channel, in image coordinates (mm).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Channel {
     pub entry: Point3<f64>,
     pub target: Point3<f64>,

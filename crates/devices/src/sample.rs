@@ -5,7 +5,19 @@ use std::fmt;
 
 /// A time in integer microseconds on the runtime's clock (virtual or monotonic real time).
 /// Integers keep 7.1 ms, 12 ms, 20 ms and 40 ms cycles on one exact grid.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+)]
 pub struct TimeUs(pub i64);
 
 impl TimeUs {
@@ -31,7 +43,7 @@ impl fmt::Display for TimeUs {
 }
 
 /// Whether a sample may be used.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 pub enum Status {
     /// Measured and usable.
     Valid,
@@ -45,7 +57,7 @@ pub enum Status {
 
 /// One measurement of a `T` with its times and status. The value exists only when the status
 /// is [`Status::Valid`]; the constructors make any other combination impossible.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Sample<T> {
     measured_at: TimeUs,
     received_at: TimeUs,

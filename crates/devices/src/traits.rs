@@ -27,11 +27,13 @@ pub enum DeviceError {
 
 /// A tracker's name for one rigid body: `Tool0A` for NDI port handle 0A, `Body3` for DTrack
 /// body 3 (PLUS naming), or a name from the system file.
-#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[derive(
+    Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
 pub struct MarkerId(pub String);
 
 /// One rigid body in a tracker frame: `cam_T_marker` with its times and status.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TrackedMarker {
     pub id: MarkerId,
     pub pose: Sample<Transform<Cam, Marker>>,
@@ -41,7 +43,7 @@ pub struct TrackedMarker {
 }
 
 /// Everything one tracker frame reported.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TrackerFrame {
     /// The device's frame counter; a repeated number is not a new frame.
     pub frame_number: u64,
@@ -51,7 +53,7 @@ pub struct TrackerFrame {
 }
 
 /// What a robot controller reported in one cycle.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RobotState {
     /// `measured_cp`: the pose of the controller's configured tool frame (here called `ee`) in
     /// its kinematic base, as its nominal model computes it from the encoders.
@@ -64,7 +66,7 @@ pub struct RobotState {
 
 /// A differential command for one cycle (`servo_cp` as an increment), for the TCP as the
 /// robot's TOOL, expressed in the robot's BASE frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum RobotCommand {
     /// No motion this cycle. The driver sends its protocol's hold (a zero increment in RSI
     /// relative mode, the last offset in absolute mode, the current pose on MELFA).

@@ -13,6 +13,7 @@
 //! | module | file | content |
 //! |---|---|---|
 //! | [`deviations`] | `*.csv`, `*.json` | 2-D deviations (mm): CSV with header `x,y` or `[[x, y], ...]` |
+//! | [`mcap`] | `*.mcap` | logs for robotics viewers: MCAP, unchunked, JSON messages (the runtime's recordings) |
 //! | [`points`] | `*.json`, `*.mrk.json` | point sets: `[[x, y, z], ...]` or a Slicer fiducial list |
 //! | [`markups`] | `*.mrk.json` | 3D Slicer markups: fiducial lists and plans (one `Line` per trajectory, point 0 entry, point 1 target) |
 //! | [`poses`] | `*.json`, `*.csv` | pose lists: 4x4 row-major matrices (JSON or 16-column CSV) or `x, y, z, q0, qx, qy, qz` (CSV), optional `t_s` timestamps |
@@ -29,6 +30,7 @@
 pub mod deviations;
 pub mod error;
 pub mod markups;
+pub mod mcap;
 pub mod points;
 pub mod poses;
 pub mod sim;

@@ -11,6 +11,8 @@ use crate::frames::Frame;
 use crate::pose::{self, GeometryError};
 
 /// `A_T_B`: maps a point given in frame `B` to frame `A` (millimetres).
+#[derive(serde::Serialize, serde::Deserialize)]
+#[serde(transparent)]
 pub struct Transform<A: Frame, B: Frame> {
     iso: Isometry3<f64>,
     frames: PhantomData<fn() -> (A, B)>,

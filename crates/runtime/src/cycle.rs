@@ -20,7 +20,7 @@ use crate::procedure::{Event, Procedure, State};
 use crate::safety::{Decision, Evidence, MarkerEvidence, SafetyLimits, Supervisor};
 
 /// What registration and calibration established (the procedure's quality gates passed).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Setup {
     pub tool_t_tcp: Transform<Tool, Tcp>,
     pub rob_t_base: Transform<Rob, Base>,
@@ -33,7 +33,7 @@ pub struct Setup {
 }
 
 /// The loop's parameters (from the system file).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct LoopConfig {
     pub cycle_us: i64,
     pub fusion: FusionConfig,
@@ -51,7 +51,7 @@ pub struct LoopConfig {
 }
 
 /// What one cycle receives.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct Inputs<'a> {
     pub now: TimeUs,
     /// A tracker frame that arrived since the last cycle.
@@ -66,7 +66,7 @@ pub struct Inputs<'a> {
 }
 
 /// What one cycle decided.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Outputs {
     pub command: RobotCommand,
     pub decision: Decision,

@@ -6,7 +6,7 @@
 use otodrill_devices::TimeUs;
 
 /// What the operator asks for in one control cycle.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct HmiInput {
     /// The enabling control is held (trackball button, a key being repeated, the script).
     pub held: bool,

@@ -6,7 +6,8 @@
 use otodrill_devices::TimeUs;
 
 /// The procedure's states (the names are those `sim run` reports).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum State {
     Idle,
     Registered,
@@ -34,7 +35,7 @@ impl State {
 }
 
 /// Quality gates that registration and calibration must pass.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct QualityGates {
     pub max_fre_mm: f64,
     pub max_predicted_tre_mm: f64,
@@ -67,7 +68,7 @@ pub enum Event {
 }
 
 /// A logged transition.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Transition {
     pub at: TimeUs,
     pub from: State,
@@ -89,7 +90,7 @@ pub enum Refused {
 }
 
 /// The procedure.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Procedure {
     state: State,
     gates: QualityGates,

@@ -14,7 +14,8 @@ use nalgebra::Vector6;
 use otodrill_devices::{Status, TimeUs};
 
 /// Why the supervisor stopped the robot. The names are the `stopped_by` values of `sim run`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum StopReason {
     OcclusionTool,
     OcclusionBase,
@@ -82,7 +83,7 @@ impl StopReason {
 }
 
 /// The supervisor's limits (all must be finite and positive).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct SafetyLimits {
     /// A marker sample older than this is stale, µs.
     pub marker_max_age_us: i64,
@@ -129,7 +130,7 @@ impl SafetyLimits {
 }
 
 /// What one of the three markers looked like this cycle.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MarkerEvidence {
     pub status: Status,
     /// Age of the newest sample at this cycle, µs.
@@ -137,7 +138,7 @@ pub struct MarkerEvidence {
 }
 
 /// Everything the supervisor looks at in one cycle.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Evidence {
     pub now: TimeUs,
     /// Tool, robot base, patient; `None` before the first frame (no evidence yet: the
@@ -165,7 +166,7 @@ pub struct Evidence {
 }
 
 /// The supervisor's answer for one cycle.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Decision {
     /// Send the command unchanged.
     Proceed(Vector6<f64>),

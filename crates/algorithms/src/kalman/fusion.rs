@@ -17,7 +17,7 @@ use super::space::{EulerZyx, Position, Quat, Space};
 use super::{ChannelNoise, EncoderPose, LagRule, OpticalPose, PAPER_STEP_US};
 
 /// Which improvements over the paper's filter are on (all off: the paper's filter).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 pub struct Components {
     /// `timestamped-lag`: optical samples at their `measured_at`, not two cycles back.
     pub timestamped_lag: bool,
@@ -80,7 +80,7 @@ impl Components {
 }
 
 /// Everything a [`PoseFusion`] needs.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FusionConfig {
     /// The filter's sample time (the paper: 20 000 µs).
     pub step_us: i64,

@@ -72,7 +72,7 @@ pub enum LagRule {
 
 /// The noise of one quantity (translation or rotation), per axis, in its units: mm or rad
 /// for values, mm/s or rad/s for velocities; all variances. See [`noise`] for how each is set.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ChannelNoise {
     /// R of an optical sample (from a static recording).
     pub optical_var: Vector3<f64>,

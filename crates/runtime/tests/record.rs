@@ -1,0 +1,230 @@
+//! Recording the loop against the simulated world and replaying it from the recording alone:
+//! the same commands bit for bit, other commands with another gain, and a clear error for a
+//! recording cut short.
+
+use std::path::Path;
+
+use nalgebra::{Vector3, Vector6};
+use otodrill_algorithms::trajectory::Channel;
+use otodrill_devices::{MarkerId, RobotCommand, RobotState, Sample, TimeUs};
+use otodrill_formats::mcap;
+use otodrill_formats::system::SystemConfig;
+use otodrill_geometry::Transform;
+use otodrill_runtime::cycle::{ControlLoop, Inputs, Setup};
+use otodrill_runtime::hmi::{HmiInput, scripted};
+use otodrill_runtime::procedure::{Event, Procedure, QualityGates, State};
+use otodrill_runtime::record::{
+    GainOverrides, INPUTS_TOPIC, OUTPUTS_TOPIC, RecordError, Recorder, START_TOPIC, replay,
+};
+use otodrill_runtime::virtual_time::{loop_config, measure_fusion_noise, steady_operator};
+use otodrill_world::phantom::lateral_block;
+use otodrill_world::world::World;
+
+/// Cycles recorded: 24 s of the Hannover robot's 12 ms, through alignment into drilling.
+const CYCLES: usize = 2000;
+
+/// A loop with the scene's true calibration and registration, past both quality gates.
+fn setup(world: &World) -> (Setup, Procedure) {
+    let scene = world.scene();
+    let m = world.phantom().unwrap();
+    let c = &m.block.channels[9];
+    let channel = Channel::new(c.entry, c.target).unwrap();
+    let tcp_in_block = world.cam_t_block().unwrap().inverse() * world.true_tcp();
+    let img_r_tcp = channel.facing_rotation(&Vector3::x(), &(tcp_in_block.rotation * Vector3::x()));
+    let setup = Setup {
+        tool_t_tcp: Transform::from_isometry(scene.tool_t_tcp),
+        rob_t_base: Transform::from_isometry(scene.rob_t_base),
+        pat_t_img: Transform::from_isometry(m.pat_t_block),
+        markers: ["drill", "robot-base", "patient"].map(|n| MarkerId(n.into())),
+        channel,
+        img_r_tcp,
+    };
+    let mut p = Procedure::new(QualityGates {
+        max_fre_mm: 1.0,
+        max_predicted_tre_mm: 1.0,
+        max_calibration_rms_mm: 1.0,
+        max_hand_eye_residual_mm: 2.0,
+    });
+    let registration = Event::Registration {
+        fre_mm: 0.1,
+        predicted_tre_mm: 0.2,
+    };
+    let calibration = Event::Calibration {
+        rms_mm: 0.1,
+        hand_eye_residual_mm: 0.1,
+    };
+    p.handle(TimeUs(0), registration).unwrap();
+    p.handle(TimeUs(0), calibration).unwrap();
+    (setup, p)
+}
+
+/// The robot's state as its driver would deliver it.
+fn robot_sample(world: &World) -> Sample<RobotState> {
+    let r = world.robot();
+    let state = RobotState {
+        measured_cp: Transform::from_isometry(r.measured_cp()),
+        joints_rad: r.encoders(),
+        cycle: r.cycles(),
+    };
+    Sample::valid(state, world.now(), world.now())
+}
+
+/// Sends a cycle's command and spindle to the world.
+fn apply(world: &mut World, command: &RobotCommand, spindle_on: bool) {
+    world
+        .spindle_mut()
+        .set(if spindle_on { 10_000.0 } else { 0.0 });
+    if let RobotCommand::Step {
+        translation_mm: t,
+        rotation_rad: r,
+    } = command
+    {
+        world
+            .robot_mut()
+            .correct(&Vector6::new(t.x, t.y, t.z, r.x, r.y, r.z));
+    }
+}
+
+/// Runs the loop against the world for `cycles` cycles with the operator's input `hmi`,
+/// recording it at `path`; the states it went through and the number of motion commands, or
+/// the recorder's first error.
+fn record(
+    path: &Path,
+    cycles: usize,
+    hmi: impl Fn(TimeUs, f64) -> HmiInput,
+) -> Result<(Vec<State>, usize), RecordError> {
+    let cfg = SystemConfig::from_embedded("hannover").unwrap().unwrap();
+    let mut world = World::from_system(&cfg, 3).unwrap();
+    world.mount(lateral_block());
+    let (setup, procedure) = setup(&world);
+    let fusion = measure_fusion_noise(
+        &mut world,
+        &setup.markers,
+        &setup.tool_t_tcp,
+        2_000_000,
+        &cfg,
+    )
+    .unwrap();
+    let config = loop_config(&cfg, fusion);
+    let mut recorder = Recorder::create(path, &config, &setup, &procedure)?;
+    let mut lp = ControlLoop::new(config, setup, procedure).unwrap();
+    let cycle_us = lp.config().cycle_us;
+    let (mut states, mut steps) = (Vec::new(), 0);
+    for _ in 0..cycles {
+        let now = TimeUs(world.now().0 + cycle_us);
+        world.advance_to(now);
+        let frame = world.tracker_mut().poll(now);
+        let robot = robot_sample(&world);
+        let inputs = Inputs {
+            now,
+            frame: frame.as_ref(),
+            robot: Some(&robot),
+            malformed: 0,
+            hmi: hmi(now, cycle_us as f64 * 1e-6),
+            spindle_at_speed: world.spindle_mut().cutting(),
+        };
+        let out = lp.cycle(&inputs);
+        recorder.cycle(&inputs, &out)?;
+        apply(&mut world, &out.command, out.spindle_on);
+        if states.last() != Some(&out.state) {
+            states.push(out.state);
+        }
+        steps += usize::from(out.command != RobotCommand::Hold);
+    }
+    recorder.finish()?;
+    Ok((states, steps))
+}
+
+/// The operator who holds the control and advances at 1 mm/s.
+fn steady(now: TimeUs, dt_s: f64) -> HmiInput {
+    scripted(&steady_operator(TimeUs(0), 1.0), now, dt_s)
+}
+
+#[test]
+fn a_replay_reproduces_every_command_and_a_changed_gain_does_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.mcap");
+    let (states, steps) = record(&path, CYCLES, steady).unwrap();
+    assert!(
+        states.contains(&State::Drilling) && steps > CYCLES / 2,
+        "{states:?}, {steps} steps"
+    );
+
+    // The file is a whole MCAP recording: one start message, then inputs and outputs.
+    let file = mcap::read(&std::fs::read(&path).unwrap()).unwrap();
+    assert_eq!(file.messages.len(), 1 + 2 * CYCLES);
+    let topic = |k: usize| {
+        let id = file.messages[k].channel_id;
+        file.channels
+            .iter()
+            .find(|c| c.id == id)
+            .unwrap()
+            .topic
+            .clone()
+    };
+    assert_eq!(
+        [topic(0), topic(1), topic(2)],
+        [START_TOPIC, INPUTS_TOPIC, OUTPUTS_TOPIC]
+    );
+    assert_eq!(file.messages[1].log_time_ns, file.messages[2].log_time_ns);
+
+    let same = replay(&path, &GainOverrides::default()).unwrap();
+    assert_eq!(same.cycles, CYCLES as u64);
+    assert!(same.identical, "{same:?}");
+    assert_eq!(same.first_divergence_cycle, None);
+    assert_eq!(
+        (
+            same.max_command_difference_mm,
+            same.max_command_difference_rad
+        ),
+        (0.0, 0.0)
+    );
+
+    let overrides = GainOverrides {
+        kp_position: Some(0.05),
+        ..GainOverrides::default()
+    };
+    let other = replay(&path, &overrides).unwrap();
+    assert!(!other.identical, "{other:?}");
+    let first = other.first_divergence_cycle.expect("a divergence");
+    assert!(
+        first < CYCLES as u64 && other.max_command_difference_mm > 0.0,
+        "{other:?}"
+    );
+}
+
+#[test]
+fn a_truncated_or_foreign_file_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.mcap");
+    record(&path, 50, steady).unwrap();
+    let bytes = std::fs::read(&path).unwrap();
+    for cut in [bytes.len() - 1, bytes.len() / 2, 100] {
+        std::fs::write(&path, &bytes[..cut]).unwrap();
+        let err = replay(&path, &GainOverrides::default()).unwrap_err();
+        assert!(
+            matches!(err, RecordError::Mcap { .. }) && err.to_string().contains("truncated"),
+            "{cut} bytes: {err}"
+        );
+    }
+    std::fs::write(&path, b"{\"not\": \"mcap\"}").unwrap();
+    let err = replay(&path, &GainOverrides::default()).unwrap_err();
+    assert!(err.to_string().contains("not an MCAP file"), "{err}");
+    let missing = replay(&dir.path().join("none.mcap"), &GainOverrides::default()).unwrap_err();
+    assert!(matches!(missing, RecordError::Read { .. }), "{missing}");
+}
+
+#[test]
+fn a_value_json_cannot_carry_is_refused_not_written_as_null() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("run.mcap");
+    let nan = |now: TimeUs, dt_s: f64| HmiInput {
+        advance_mm: if now.0 > 2_100_000 { f64::NAN } else { 0.0 },
+        ..steady(now, dt_s)
+    };
+    let err = record(&path, 50, nan).unwrap_err();
+    assert!(
+        matches!(&err, RecordError::NotExact { what } if what.starts_with("the inputs")),
+        "{err}"
+    );
+}
