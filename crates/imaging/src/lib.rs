@@ -23,6 +23,7 @@
 //! | [`localise`] | spherical fiducials: threshold, connected components, rejection, subvoxel refinement, quality |
 //! | [`channel`] | a drilled channel's axis (line fit) and end in a post-drill volume |
 //! | [`evaluate`] | pre/post registration by the spheres (paired by distances), target and axis errors per trajectory |
+//! | [`slice`] | oblique slices: a plane's 2-D frame, projection of 3-D points, trilinear resampling |
 //! | [`synth`] | synthetic CT: partial-volume shapes and Gaussian noise (tests, benchmarks, the world simulator) |
 //! | [`dtype`], [`gz`] | stored voxel types; gzip |
 //!
@@ -42,6 +43,7 @@ pub mod io;
 pub mod localise;
 pub mod nifti;
 pub mod nrrd;
+pub mod slice;
 pub mod synth;
 pub mod volume;
 

@@ -6,14 +6,20 @@
 //! ([`fonts::ensure_registered`]), so no system font library (fontconfig, FreeType) is needed.
 //!
 //! Figures so far: [`DeviationPlot`], the drilled-hole deviation scatter of the paper's
-//! Fig. 9/10. Figures draw what they are given; the caller computes the statistics.
+//! Fig. 9/10 with per-axis histograms and fitted Gaussians, and [`CtSlicePlot`], the planned
+//! and the drilled trajectory over a CT slice (Fig. 12). Figures draw what they are given; the
+//! caller computes the statistics (the histograms and their fits excepted).
 //!
 //! Coordinates on plots are millimetres, as everywhere in otodrill.
 
+pub mod ct_slice;
 pub mod deviation;
 pub mod figure;
 pub mod fonts;
+pub mod timeseries;
 
-pub use deviation::{DeviationPlot, Ellipse};
+pub use ct_slice::{CtSlicePlot, SliceLine};
+pub use deviation::{DeviationPlot, Ellipse, GaussianFit, Histogram};
 pub use figure::{Figure, PlotError, render_rgb, render_svg, save};
 pub use fonts::FONT_FAMILY;
+pub use timeseries::{Line, Panel, TimeSeriesPlot};
