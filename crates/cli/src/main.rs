@@ -43,6 +43,11 @@ enum Command {
     Track(commands::track::Args),
     /// Move a robot's TCP by an offset in BASE through differential corrections, then hold.
     Jog(commands::jog::Args),
+    /// Replay a recorded control loop from its inputs and compare its commands bit for bit.
+    Replay(commands::replay::Args),
+    /// The paper's figures on the simulated systems (`figure fusion`: Fig. 7), PNG + SVG + CSV.
+    #[command(subcommand)]
+    Figure(commands::figure::Command),
 }
 
 fn main() -> ExitCode {
@@ -58,6 +63,8 @@ fn main() -> ExitCode {
         Command::Sim(s) => commands::sim::run(s),
         Command::Track(a) => commands::track::run(a),
         Command::Jog(a) => commands::jog::run(a),
+        Command::Replay(a) => commands::replay::run(a),
+        Command::Figure(c) => commands::figure::run(c),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -6,6 +6,8 @@
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
 use otodrill_formats::markups::Trajectory;
 use otodrill_formats::system::SystemConfig;
+use otodrill_geometry::Transform;
+use otodrill_geometry::frames::Img;
 use otodrill_imaging::channel::ChannelSearch;
 use otodrill_imaging::evaluate::{evaluate, mean_sd};
 use otodrill_imaging::localise::{LocaliseParams, find_fiducials};
@@ -14,11 +16,12 @@ use otodrill_runtime::procedure::State;
 use otodrill_runtime::virtual_time::loop_config;
 use otodrill_world::ct::{CtParams, scan};
 use otodrill_world::phantom::absolute_block_from;
+use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 
 use crate::lateral::{
-    ExperimentError, Pipeline, Preparation, base_setup, calibrate, drill_channel, fusion,
-    preparation,
+    ExperimentError, Pipeline, Preparation, Wire, base_setup, calibrate, drill_channel, fusion,
+    open_link, preparation,
 };
 use crate::procedures::{self as p, Bodies};
 
@@ -42,6 +45,9 @@ pub struct AbsoluteResult {
     pub pre: Volume,
     pub post: Volume,
     pub plan: Vec<Trajectory>,
+    /// Maps pre-drill image coordinates (the plan's) into the post-drill scan, from the
+    /// registration of the two scans by their spheres.
+    pub post_t_pre: Transform<Img, Img>,
 }
 
 /// Why the scans could not be evaluated.
@@ -67,9 +73,11 @@ pub fn run_absolute(
     cfg: &SystemConfig,
     seed: u64,
     pipeline: Pipeline,
+    wire: Wire,
     ct: &CtParams,
 ) -> Result<AbsoluteResult, AbsoluteError> {
-    let mut world = World::from_system(cfg, seed).map_err(ExperimentError::from)?;
+    let shared = SharedWorld::new(World::from_system(cfg, seed).map_err(ExperimentError::from)?);
+    let mut world = shared.lock();
     let block = absolute_block_from(&cfg.sim.phantoms.absolute);
     world.mount(block.clone());
     let b = Bodies::default();
@@ -110,10 +118,12 @@ pub fn run_absolute(
     let prep = preparation(&cal, reg.fre_rms_mm, &img, &targets)?;
     let setup0 = base_setup(&cal, reg.fixed_t_moving.inverse(), &b);
     let config = loop_config(cfg, fusion(&mut world, &setup0, cfg, pipeline)?);
+    drop(world);
+    let mut link = open_link(cfg, &shared, wire)?;
     let mut failed = Vec::new();
     for (t, c) in plan.iter().zip(&block.channels) {
         let s = drill_channel(
-            &mut world,
+            link.as_mut(),
             &config,
             &setup0,
             &prep,
@@ -128,7 +138,12 @@ pub fn run_absolute(
             ));
         }
     }
-    let cuts = world.phantom().map(|m| m.cuts.clone()).unwrap_or_default();
+    drop(link);
+    let cuts = shared
+        .lock()
+        .phantom()
+        .map(|m| m.cuts.clone())
+        .unwrap_or_default();
     let post = scan(&block, &cuts, &placement(-35.0), ct, seed + 1);
     // Only the channels the loop finished are evaluated; the others are reported as failed.
     let drilled: Vec<Trajectory> = plan
@@ -163,5 +178,6 @@ pub fn run_absolute(
         pre,
         post,
         plan,
+        post_t_pre: e.pre_t_post.inverse(),
     })
 }

@@ -1,21 +1,25 @@
 //! A drilling in virtual time with faults injected (issue 5, item 9): what stopped the robot,
 //! how soon after the workstation had evidence, and how far the true drill tip went.
 //!
-//! Faults that corrupt a message enter as bytes through the device's codec: `robot-garbage`
-//! hands the RSI decoder a damaged `<Rob>`, `nan-pose` hands the DTrack decoder a frame with a
-//! NaN in a body's pose; each failed decode counts as malformed, as a driver counts it.
+//! Faults that corrupt a message enter as bytes through the device's codec. Over the loopback
+//! link (the default) the robot simulator sends a damaged datagram in place of its state
+//! (`robot-garbage`), the tracker simulator a frame with a NaN in a pose (`nan-pose`), and a
+//! silent device is not stepped; the workstation's own drivers refuse what they cannot decode.
+//! Over the direct link the same bytes go through the codecs and the message is dropped.
 
 use nalgebra::{Isometry3, Point3};
 use otodrill_devices::{MarkerId, TimeUs};
 use otodrill_formats::system::SystemConfig;
-use otodrill_protocols::{dtrack, rsi};
+use otodrill_runtime::link::WireFaults;
 use otodrill_runtime::procedure::State;
-use otodrill_runtime::virtual_time::{Tap, loop_config, run, steady_operator};
+use otodrill_runtime::virtual_time::{loop_config, run, steady_operator};
 use otodrill_world::phantom::lateral_block_from;
+use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 
 use crate::lateral::{
-    ExperimentError, Pipeline, base_setup, calibrate, drill_setup, fusion, preparation,
+    ExperimentError, Pipeline, Wire, base_setup, calibrate, drill_setup, fusion, open_link,
+    preparation,
 };
 use crate::procedures::{self as p, Bodies};
 
@@ -92,26 +96,17 @@ pub struct FaultRun {
     pub target_error_mm: Option<f64>,
 }
 
-/// A damaged `<Rob>`: a good one cut in the middle, through the RSI decoder.
-fn garbage_robot() -> bool {
-    let bad = b"<Rob Type=\"KUKA\"><RIst X=\"1.0\" Y=\"2";
-    rsi::decode_rob(bad).is_err()
-}
-
-/// A DTrack frame with NaN in a body's position, through the DTrack decoder.
-fn nan_frame() -> bool {
-    let bad = b"fr 10\n6d 1 [0 1.000][nan 0 0 0 0 0][1 0 0 0 1 0 0 0 1]\n";
-    dtrack::decode(bad).is_err()
-}
-
-/// Drills one channel (`plan` in the block's frame, default hole H33) with `faults`.
+/// Drills one channel (`plan` in the block's frame, default hole H33) with `faults`, over
+/// `wire`.
 pub fn run_with_faults(
     cfg: &SystemConfig,
     seed: u64,
     plan: Option<(Point3<f64>, Point3<f64>)>,
     faults: &[Injection],
+    wire: Wire,
 ) -> Result<FaultRun, ExperimentError> {
-    let mut world = World::from_system(cfg, seed)?;
+    let shared = SharedWorld::new(World::from_system(cfg, seed)?);
+    let mut world = shared.lock();
     let block = lateral_block_from(&cfg.sim.phantoms.lateral);
     world.mount(block.clone());
     let b = Bodies::default();
@@ -124,23 +119,29 @@ pub fn run_with_faults(
     let prep = preparation(&cal, reg.fre_rms_mm, &img, &[target])?;
     let setup0 = base_setup(&cal, reg.fixed_t_moving.inverse(), &b);
     let config = loop_config(cfg, fusion(&mut world, &setup0, cfg, Pipeline::Improved)?);
-    let (mut lp, script_start) = drill_setup(&mut world, &config, &setup0, &prep, entry, target)?;
+    let (mut lp, script_start) = drill_setup(&world, &config, &setup0, &prep, entry, target)?;
     let start = world.now();
+    drop(world);
+    let mut link = open_link(cfg, &shared, wire)?;
     let at = |s: f64| TimeUs(start.0 + (s * 1e6) as i64);
     let mut applied = vec![false; faults.len()];
     let fault_at = faults.iter().map(|f| at(f.at_s)).min();
     let script = steady_operator(script_start, 1.0);
     let until = TimeUs(start.0 + 300_000_000);
     let s = run(
-        &mut world,
+        link.as_mut(),
         &mut lp,
         &script,
         (entry, target),
         until,
-        |w, t, tap: &mut Tap| {
-            for (k, f) in faults.iter().enumerate() {
-                inject(w, t, at(f.at_s), &f.fault, &mut applied[k], tap);
+        |w, t| {
+            let mut wire = WireFaults::default();
+            if let Some(w) = w {
+                for (k, f) in faults.iter().enumerate() {
+                    inject(w, t, at(f.at_s), &f.fault, &mut applied[k], &mut wire);
+                }
             }
+            wire
         },
     );
     let cycle_s = config.cycle_us as f64 * 1e-6;
@@ -166,8 +167,15 @@ pub fn run_with_faults(
     })
 }
 
-/// Applies one fault at cycle time `t` (it starts at `at`).
-fn inject(w: &mut World, t: TimeUs, at: TimeUs, fault: &Fault, applied: &mut bool, tap: &mut Tap) {
+/// Applies one fault at cycle time `t` (it starts at `at`): to the world, or as a wire fault.
+fn inject(
+    w: &mut World,
+    t: TimeUs,
+    at: TimeUs,
+    fault: &Fault,
+    applied: &mut bool,
+    wire: &mut WireFaults,
+) {
     if t < at {
         return;
     }
@@ -186,13 +194,10 @@ fn inject(w: &mut World, t: TimeUs, at: TimeUs, fault: &Fault, applied: &mut boo
             w.patient_mut()
                 .push(t, Isometry3::translation(*mm, 0.0, 0.0), 50_000)
         }
-        Fault::RobotSilent => tap.robot = None,
-        Fault::TrackerSilent => tap.frame = None,
-        Fault::RobotGarbage => {
-            tap.robot = None;
-            tap.malformed += u32::from(garbage_robot());
-        }
-        Fault::NanPose if tap.frame.take().is_some() => tap.malformed += u32::from(nan_frame()),
+        Fault::RobotSilent => wire.robot_silent = true,
+        Fault::TrackerSilent => wire.tracker_silent = true,
+        Fault::RobotGarbage => wire.robot_garbage = true,
+        Fault::NanPose => wire.nan_pose = true,
         _ => {}
     }
 }

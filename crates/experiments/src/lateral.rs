@@ -11,12 +11,15 @@ use otodrill_formats::system::{SystemConfig, TrackerKind};
 use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Base, Img, Pat, Rob, Tcp, Tool};
 use otodrill_runtime::cycle::{ControlLoop, LoopConfig, Setup};
+use otodrill_runtime::link::{Direct, Link};
+use otodrill_runtime::lockstep::{Loopback, LoopbackError};
 use otodrill_runtime::procedure::{Event, Procedure, QualityGates, State};
 use otodrill_runtime::virtual_time::{
     RunSummary, loop_config, measure_fusion_noise, run, steady_operator,
 };
 use otodrill_world::cmm::measure_hole;
 use otodrill_world::phantom::lateral_block_from;
+use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 use rand::SeedableRng;
 
@@ -27,6 +30,26 @@ use crate::procedures::{self as p, Bodies, ProcedureError};
 pub enum Pipeline {
     Paper,
     Improved,
+}
+
+/// How the drilling reaches the devices: the world directly (virtual time, no protocol), or
+/// every device behind its real protocol on loopback, in lockstep (the demo's way).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wire {
+    Direct,
+    Loopback,
+}
+
+/// Opens the system's devices on `world` for drilling.
+pub fn open_link(
+    cfg: &SystemConfig,
+    world: &SharedWorld,
+    wire: Wire,
+) -> Result<Box<dyn Link>, ExperimentError> {
+    Ok(match wire {
+        Wire::Direct => Box::new(Direct::new(world.clone())),
+        Wire::Loopback => Box::new(Loopback::start(cfg, world.clone())?),
+    })
 }
 
 /// The numbers the workstation measured on the way (for the report).
@@ -64,6 +87,10 @@ pub enum ExperimentError {
     Noise,
     #[error("bad safety limits: {0}")]
     Limits(#[from] otodrill_runtime::safety::BadLimit),
+    #[error("the experiment needs the simulated world behind its devices")]
+    NoWorld,
+    #[error("the devices on loopback: {0}")]
+    Loopback(#[from] LoopbackError),
 }
 
 fn gates() -> QualityGates {
@@ -76,15 +103,17 @@ fn gates() -> QualityGates {
 }
 
 /// Runs the lateral experiment on `cfg`'s system with `seed`, drilling `holes` of the 24
-/// (all when `None`). `progress` is called after each hole.
+/// (all when `None`) over `wire`. `progress` is called after each hole.
 pub fn run_lateral(
     cfg: &SystemConfig,
     seed: u64,
     pipeline: Pipeline,
     holes: Option<usize>,
+    wire: Wire,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<LateralResult, ExperimentError> {
-    let mut world = World::from_system(cfg, seed)?;
+    let shared = SharedWorld::new(World::from_system(cfg, seed)?);
+    let mut world = shared.lock();
     let block = lateral_block_from(&cfg.sim.phantoms.lateral);
     world.mount(block.clone());
     let b = Bodies::default();
@@ -97,6 +126,8 @@ pub fn run_lateral(
     let prep = preparation(&cal, reg.fre_rms_mm, &img, &targets)?;
     let setup0 = base_setup(&cal, reg.fixed_t_moving.inverse(), &b);
     let config = loop_config(cfg, fusion(&mut world, &setup0, cfg, pipeline)?);
+    drop(world);
+    let mut link = open_link(cfg, &shared, wire)?;
     let n = holes
         .unwrap_or(block.channels.len())
         .min(block.channels.len());
@@ -108,7 +139,7 @@ pub fn run_lateral(
     };
     for (k, c) in block.channels.iter().take(n).enumerate() {
         let s = drill_channel(
-            &mut world,
+            link.as_mut(),
             &config,
             &setup0,
             &prep,
@@ -124,7 +155,8 @@ pub fn run_lateral(
         }
         progress(k + 1, n);
     }
-    measure(&world, &block, n, &mut result);
+    drop(link);
+    measure(&shared.lock(), &block, n, &mut result);
     Ok(result)
 }
 
@@ -258,7 +290,7 @@ pub fn base_setup(c: &Calibrated, pat_t_img: Transform<Pat, Img>, b: &Bodies) ->
 /// A fresh loop for one channel (image coordinates `entry`, `target`), its procedure past the
 /// gates, and the time the scripted operator starts.
 pub fn drill_setup(
-    world: &mut World,
+    world: &World,
     config: &LoopConfig,
     setup0: &Setup,
     prep: &Preparation,
@@ -302,7 +334,7 @@ pub fn drill_setup(
 /// Drills one channel (image coordinates `entry`, `target`; `truth_line` the same in the
 /// block frame for the true deviations) with a fresh loop; the run's summary.
 pub fn drill_channel(
-    world: &mut World,
+    link: &mut dyn Link,
     config: &LoopConfig,
     setup0: &Setup,
     prep: &Preparation,
@@ -310,15 +342,11 @@ pub fn drill_channel(
     target: Point3<f64>,
     truth_line: (Point3<f64>, Point3<f64>),
 ) -> Result<RunSummary, ExperimentError> {
-    let (mut lp, start) = drill_setup(world, config, setup0, prep, entry, target)?;
+    let world = link.world().ok_or(ExperimentError::NoWorld)?.clone();
+    let (mut lp, start) = drill_setup(&world.lock(), config, setup0, prep, entry, target)?;
     let script = steady_operator(start, 1.0);
-    let until = TimeUs(world.now().0 + 300_000_000);
-    Ok(run(
-        world,
-        &mut lp,
-        &script,
-        truth_line,
-        until,
-        |_, _, _| {},
-    ))
+    let until = TimeUs(start.0 + 300_000_000);
+    Ok(run(link, &mut lp, &script, truth_line, until, |_, _| {
+        Default::default()
+    }))
 }

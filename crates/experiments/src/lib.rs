@@ -6,5 +6,7 @@
 
 pub mod absolute;
 pub mod faults;
+pub mod figures;
+pub mod fusion_figure;
 pub mod lateral;
 pub mod procedures;

@@ -12,8 +12,9 @@ use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
 use otodrill_runtime::cycle::{ControlLoop, Inputs, Setup};
 use otodrill_runtime::hmi::HmiInput;
+use otodrill_runtime::link::robot_sample;
 use otodrill_runtime::procedure::{Event, Procedure, QualityGates};
-use otodrill_runtime::virtual_time::{loop_config, measure_fusion_noise, robot_sample};
+use otodrill_runtime::virtual_time::{loop_config, measure_fusion_noise};
 use otodrill_world::phantom::lateral_block;
 use otodrill_world::world::World;
 

@@ -5,6 +5,9 @@
 
 pub mod cycle;
 pub mod hmi;
+pub mod link;
+pub mod lockstep;
 pub mod procedure;
+pub mod record;
 pub mod safety;
 pub mod virtual_time;

@@ -1,12 +1,12 @@
-//! The loop in virtual time against the world simulator directly (the first of the three ways
-//! to run it): every robot cycle the world advances, the tracker's newest frame and the robot's
-//! state feed [`ControlLoop::cycle`], and its command goes back to the robot.
+//! The loop in virtual time: every robot cycle the link runs the devices (the world directly,
+//! or the device simulators over their protocols in lockstep), the tracker's newest frame and
+//! the robot's state feed [`ControlLoop::cycle`], and its command goes back to the robot.
 
-use nalgebra::{Isometry3, Point3, Vector6};
+use nalgebra::{Isometry3, Point3};
 use otodrill_algorithms::control::{PiGains, PiLimits};
 use otodrill_algorithms::kalman::{ChannelNoise, FusionConfig, OpticalPose, estimate_static_noise};
 use otodrill_algorithms::patient_filter::PatientFilterParams;
-use otodrill_devices::{RobotCommand, RobotState, Sample, TimeUs};
+use otodrill_devices::TimeUs;
 use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Cam, Rob, Tcp, Tool};
@@ -14,15 +14,16 @@ use otodrill_world::world::World;
 
 use crate::cycle::{ControlLoop, Inputs, LoopConfig, Outputs};
 use crate::hmi::{ScriptSegment, scripted};
+use crate::link::{Link, WireFaults};
 use crate::procedure::State;
 use crate::safety::SafetyLimits;
+
+/// The share of the step limits' largest acceleration taken as the fusion's process noise.
+const ACCEL_SHARE: f64 = 0.1;
 
 /// The share of the robot's step limits the controller may use; the rest is the supervisor's
 /// margin against rounding.
 const CONTROL_SHARE: f64 = 0.9;
-
-/// Drill speed in the lateral experiment (sec. 6.1), r/min.
-pub const SPINDLE_RPM: f64 = 10_000.0;
 
 /// The supervisor's default limits (a `[safety]` section may tighten them).
 pub fn default_safety(cfg: &SystemConfig) -> SafetyLimits {
@@ -80,17 +81,6 @@ pub fn loop_config(cfg: &SystemConfig, fusion: FusionConfig) -> LoopConfig {
     }
 }
 
-/// The robot's state as its driver would deliver it this cycle.
-pub fn robot_sample(world: &World) -> Sample<RobotState> {
-    let r = world.robot();
-    let state = RobotState {
-        measured_cp: Transform::from_isometry(r.measured_cp()),
-        joints_rad: r.encoders(),
-        cycle: r.cycles(),
-    };
-    Sample::valid(state, world.now(), world.now())
-}
-
 /// Records the optical TCP in `rob` with the robot still for `duration_us` and measures its
 /// noise (sec. 5.3: R from the tracker's noise, as the paper did), returning the fusion's
 /// configuration with that R. `paper` chooses the paper's filter or all improvements.
@@ -130,9 +120,13 @@ pub fn measure_fusion_noise(
     }
     let noise = estimate_static_noise(&poses)?;
     let step_s = cfg.kalman.sample_time_s;
-    let accel_mm = cfg.robot.max_step_mm / (cfg.robot.cycle_ms * 1e-3).powi(2) * 1e-2;
-    let accel_rad =
-        cfg.robot.max_step_deg.to_radians() / (cfg.robot.cycle_ms * 1e-3).powi(2) * 1e-2;
+    // Process noise: a tenth of the largest acceleration the step limits allow (a full step
+    // gained or lost in one cycle). A hundredth left the paper's filter ~150 ms late on the
+    // 40 ms Vanderbilt cycle, and one more cycle of delay (the robot's real protocol in
+    // lockstep) made the loop oscillate.
+    let cycle_s2 = (cfg.robot.cycle_ms * 1e-3).powi(2);
+    let accel_mm = ACCEL_SHARE * cfg.robot.max_step_mm / cycle_s2;
+    let accel_rad = ACCEL_SHARE * cfg.robot.max_step_deg.to_radians() / cycle_s2;
     let velocity_var = |v: nalgebra::Vector3<f64>| v / (step_s * step_s) * 1e-2;
     let t = ChannelNoise::from_measured(
         noise.position_var_mm2,
@@ -176,27 +170,18 @@ pub fn steady_operator(start: TimeUs, speed_mm_s: f64) -> Vec<ScriptSegment> {
     }]
 }
 
-/// What the devices delivered in one cycle, before the loop sees it: fault injection may drop
-/// or corrupt it.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Tap {
-    pub frame: Option<otodrill_devices::TrackerFrame>,
-    pub robot: Option<Sample<RobotState>>,
-    /// Messages the drivers could not decode this cycle.
-    pub malformed: u32,
-}
-
-/// Runs `lp` against `world` until the procedure is done or faulted, or `until`. `channel`
-/// is the planned line in the mounted block's frame (for the true deviations). `each` is
-/// called once per cycle with the world and the cycle's deliveries before the loop runs
-/// (fault injection).
+/// Runs `lp` over `link` until the procedure is done or faulted, or `until`. `channel` is
+/// the planned line in the mounted block's frame (for the true deviations, where the link has
+/// a world). `each` is called once per cycle before the devices run, with the world (where
+/// there is one) and the cycle's time, and returns the wire faults of the cycle (fault
+/// injection).
 pub fn run(
-    world: &mut World,
+    link: &mut dyn Link,
     lp: &mut ControlLoop,
     script: &[ScriptSegment],
     channel: (Point3<f64>, Point3<f64>),
     until: TimeUs,
-    mut each: impl FnMut(&mut World, TimeUs, &mut Tap),
+    mut each: impl FnMut(Option<&mut World>, TimeUs) -> WireFaults,
 ) -> RunSummary {
     let cycle_us = lp.config().cycle_us;
     let mut s = RunSummary {
@@ -210,18 +195,16 @@ pub fn run(
         evidence: Vec::new(),
         outputs_last: None,
     };
-    let mut t = world.now();
+    let mut t = link.world().map_or(TimeUs(0), |w| w.lock().now());
     while t < until {
         t = TimeUs(t.0 + cycle_us);
-        world.advance_to(t);
-        let mut tap = Tap {
-            frame: world.tracker_mut().poll(t),
-            robot: Some(robot_sample(world)),
-            malformed: 0,
+        let faults = match link.world() {
+            Some(w) => each(Some(&mut w.lock()), t),
+            None => each(None, t),
         };
-        each(world, t, &mut tap);
+        let tap = link.exchange(t, faults);
         let hmi = scripted(script, t, cycle_us as f64 * 1e-6);
-        let spindle_at_speed = world.spindle_mut().cutting();
+        let spindle_at_speed = link.spindle_at_speed();
         let out = lp.cycle(&Inputs {
             now: t,
             frame: tap.frame.as_ref(),
@@ -230,8 +213,10 @@ pub fn run(
             hmi,
             spindle_at_speed,
         });
-        apply(world, &out);
-        track_truth(world, channel, &out, &mut s);
+        link.send(t, &out.command, out.spindle_on);
+        if let Some(w) = link.world() {
+            track_truth(&w.lock(), channel, &out, &mut s);
+        }
         if !lp.supervisor().findings(&out.evidence).is_empty() {
             s.evidence.push(t);
         }
@@ -249,21 +234,6 @@ pub fn run(
         }
     }
     s
-}
-
-fn apply(world: &mut World, out: &Outputs) {
-    world
-        .spindle_mut()
-        .set(if out.spindle_on { SPINDLE_RPM } else { 0.0 });
-    if let RobotCommand::Step {
-        translation_mm: t,
-        rotation_rad: r,
-    } = out.command
-    {
-        world
-            .robot_mut()
-            .correct(&Vector6::new(t.x, t.y, t.z, r.x, r.y, r.z));
-    }
 }
 
 /// Updates the true deviations from the world's truth while the drill is in the material.

@@ -7,10 +7,12 @@ use otodrill_devices::{MarkerId, TimeUs};
 use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
 use otodrill_runtime::cycle::{ControlLoop, Setup};
+use otodrill_runtime::link::{Direct, WireFaults};
 use otodrill_runtime::procedure::{Event, Procedure, QualityGates, State};
 use otodrill_runtime::virtual_time::{loop_config, measure_fusion_noise, run, steady_operator};
 use otodrill_world::cmm::measure_hole;
 use otodrill_world::phantom::lateral_block;
+use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 use rand::SeedableRng;
 
@@ -90,8 +92,16 @@ fn drill_one(
     let mut lp = ControlLoop::new(loop_config(&cfg, fusion), setup, prepared()).unwrap();
     let script = steady_operator(TimeUs(0), 1.0);
     let until = TimeUs(world.now().0 + 200_000_000);
-    let summary = run(&mut world, &mut lp, &script, line, until, |_, _, _| {});
-    (summary, world, line)
+    let shared = SharedWorld::new(world);
+    let summary = run(
+        &mut Direct::new(shared.clone()),
+        &mut lp,
+        &script,
+        line,
+        until,
+        |_, _| WireFaults::default(),
+    );
+    (summary, shared.lock().clone(), line)
 }
 
 #[test]

@@ -13,7 +13,7 @@ use otodrill_algorithms::stats::{
     DeviationStats, PAPER_TABLE_1, deviation_stats, ellipse_factor, paper_factor,
 };
 use otodrill_experiments::absolute::{AbsoluteResult, run_absolute};
-use otodrill_experiments::lateral::{LateralResult, Pipeline, run_lateral};
+use otodrill_experiments::lateral::{LateralResult, Pipeline, Wire, run_lateral};
 use otodrill_formats::system::SystemConfig;
 use otodrill_report::{DeviationPlot, Ellipse, save};
 use otodrill_world::ct::CtParams;
@@ -263,7 +263,7 @@ fn absolute(
     let spinner = indicatif::ProgressBar::new_spinner()
         .with_message(format!("{}: CT, six channels, CT", cfg.name));
     spinner.enable_steady_tick(std::time::Duration::from_millis(200));
-    let a = run_absolute(cfg, seed, pipeline, &CtParams::default())
+    let a = run_absolute(cfg, seed, pipeline, Wire::Loopback, &CtParams::default())
         .with_context(|| format!("the absolute experiment on {}", cfg.name))?;
     spinner.finish_and_clear();
     if write_ct {
@@ -292,9 +292,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} holes")
                 .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
-        let result = run_lateral(&cfg, args.seed, pipeline, args.holes, |done, _| {
-            bar.set_position(done as u64)
-        })
+        let result = run_lateral(
+            &cfg,
+            args.seed,
+            pipeline,
+            args.holes,
+            Wire::Loopback,
+            |done, _| bar.set_position(done as u64),
+        )
         .with_context(|| format!("the lateral experiment on {}", cfg.name))?;
         bar.finish_and_clear();
         let mut row = analyse(&cfg.name, result, &args.out)?;

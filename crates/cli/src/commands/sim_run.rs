@@ -1,11 +1,13 @@
-//! `otodrill sim run --system FILE [--plan FILE] [--seed N] [--inject FAULT@SECONDS ...]`: one
-//! drilling in virtual time against the world, with faults injected, and a JSON summary of how
-//! the workstation stopped (issue 5, item 9).
+//! `otodrill sim run --system FILE [--plan FILE] [--seed N] [--inject FAULT@SECONDS ...]
+//! [--direct]`: one drilling in virtual time against the world, every device behind its real
+//! protocol on loopback in lockstep (or, `--direct`, without protocols), with faults injected,
+//! and a JSON summary of how the workstation stopped (issue 5, item 9).
 
 use std::path::PathBuf;
 
 use anyhow::Context;
 use otodrill_experiments::faults::{Injection, run_with_faults};
+use otodrill_experiments::lateral::Wire;
 use otodrill_formats::system::SystemConfig;
 use serde_json::json;
 
@@ -15,7 +17,8 @@ use crate::output;
 #[command(
     after_help = "Faults (FAULT@SECONDS after the drilling's start): occlude-tool[:DURATION_S], \
 occlude-base[:DURATION_S], occlude-patient[:DURATION_S], robot-silent, tracker-silent, patient-jump:MM, \
-robot-garbage (malformed <Rob> through the RSI decoder), nan-pose (a NaN pose through the DTrack decoder)."
+robot-garbage (a damaged datagram from the robot controller in place of its state), nan-pose (a tracker \
+frame with a NaN in a pose). Every fault enters as bytes through the device's protocol."
 )]
 pub struct Args {
     /// A system file, or `hannover` / `vanderbilt`.
@@ -30,6 +33,10 @@ pub struct Args {
     /// A fault to inject, FAULT@SECONDS; may be repeated.
     #[arg(long)]
     inject: Vec<String>,
+    /// Read the simulated world directly instead of through the devices' protocols (faster;
+    /// wire faults then go through the codecs only).
+    #[arg(long)]
+    direct: bool,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -49,7 +56,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         }
         None => None,
     };
-    let r = run_with_faults(&cfg, a.seed, plan, &faults).context("the drilling")?;
+    let wire = if a.direct {
+        Wire::Direct
+    } else {
+        Wire::Loopback
+    };
+    let r = run_with_faults(&cfg, a.seed, plan, &faults, wire).context("the drilling")?;
     output::print(&json!({
         "final_state": r.final_state.name(),
         "stopped_by": r.stopped_by,

@@ -115,6 +115,11 @@ impl DtrackTracker {
         self.socket.local_addr()
     }
 
+    /// Blocks up to `timeout` until a datagram is waiting, without consuming it.
+    pub fn wait_readable(&self, timeout: std::time::Duration) -> Result<bool, DeviceError> {
+        crate::rsi::wait_readable(&self.socket, timeout)
+    }
+
     pub fn faults(&self) -> &FaultLog {
         &self.faults
     }

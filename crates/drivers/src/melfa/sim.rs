@@ -20,7 +20,7 @@ use otodrill_protocols::mxt::{
     encode,
 };
 
-use crate::rsi::motion::{clamp_increment, increment_between};
+use crate::rsi::motion::{apply_increment, clamp_increment, increment_between, split6};
 use crate::seam::RobotTruth;
 use crate::udp::recv_datagram;
 
@@ -107,6 +107,10 @@ pub struct MelfaSim<T> {
     t_count: u16,
     c_count: u32,
     target: Option<Isometry3<f64>>,
+    /// Where the controller has commanded the servos so far (its interpolator's position): the
+    /// next step goes from here, not from the lagging measured pose, or a servo lag would make
+    /// it command the same distance twice.
+    commanded: Option<Isometry3<f64>>,
     stats: MelfaSimStats,
     last_error: Option<MxtError>,
     buf: [u8; 512],
@@ -134,6 +138,7 @@ impl<T: RobotTruth> MelfaSim<T> {
             t_count: 0,
             c_count: 0,
             target: None,
+            commanded: None,
             stats: MelfaSimStats::default(),
             last_error: None,
             buf: [0; 512],
@@ -174,6 +179,18 @@ impl<T: RobotTruth> MelfaSim<T> {
         self.peer
     }
 
+    /// Sends `bytes` to the workstation as one datagram instead of a monitor packet (fault
+    /// injection); nothing before the workstation's first command.
+    pub fn send_raw(&self, bytes: &[u8]) -> Result<(), DeviceError> {
+        let Some(peer) = self.peer else {
+            return Ok(());
+        };
+        self.socket
+            .send_to(bytes, peer)
+            .map(|_| ())
+            .map_err(|e| DeviceError::Io(e.to_string()))
+    }
+
     /// One link cycle at `now`: read commands, move toward the target, send the monitor packet.
     pub fn step(&mut self, now: TimeUs) -> MelfaSimState {
         self.read_commands();
@@ -199,7 +216,10 @@ impl<T: RobotTruth> MelfaSim<T> {
         }
         let s = self.truth.state(now);
         if let Some(target) = self.target {
-            let wanted = increment_between(s.measured_cp.isometry(), &target);
+            let from = *self
+                .commanded
+                .get_or_insert_with(|| *s.measured_cp.isometry());
+            let wanted = increment_between(&from, &target);
             let (inc, cut) = clamp_increment(
                 &wanted,
                 self.config.max_step_mm,
@@ -210,6 +230,8 @@ impl<T: RobotTruth> MelfaSim<T> {
             }
             if inc.iter().any(|v| *v != 0.0) {
                 self.truth.correct(&inc);
+                let (d, w) = split6(&inc);
+                self.commanded = Some(apply_increment(&from, &d, &w));
             }
         }
         self.send_monitor(&s);

@@ -12,7 +12,7 @@ use nalgebra::Isometry3;
 use otodrill_devices::{MarkerId, Status, TimeUs, TrackerFrame};
 use otodrill_protocols::ndi::{
     Command, ErrorCode, HandleRecord, Mode, PortStatus, Reply, ReplyOptions, Session, SystemStatus,
-    ToolReport, ToolTransform, TrackingReply, command_len, decode_command, encode_reply,
+    ToolReport, ToolTransform, TrackingReply, command_len, crc16, decode_command, encode_reply,
 };
 
 use crate::seam::TrackerTruth;
@@ -73,6 +73,8 @@ pub struct NdiDevice {
     input: Vec<u8>,
     stats: DeviceStats,
     last_error: Option<ErrorCode>,
+    /// Fault injection: the next tracking reply carries a NaN quaternion.
+    corrupt_next: bool,
 }
 
 impl NdiDevice {
@@ -87,6 +89,7 @@ impl NdiDevice {
             input: Vec::new(),
             stats: DeviceStats::default(),
             last_error: None,
+            corrupt_next: false,
         };
         d.power_up();
         d
@@ -129,6 +132,12 @@ impl NdiDevice {
             .iter()
             .find(|s| s.handle == handle)
             .map(|s| s.rom.as_slice())
+    }
+
+    /// Fault injection: the next BX reply carries a NaN in place of the first tool's q0 (if
+    /// that tool is seen), with its CRC right: a device sending garbage numbers.
+    pub fn corrupt_next_reply(&mut self) {
+        self.corrupt_next = true;
     }
 
     /// The device's frame counter at `now`.
@@ -189,8 +198,11 @@ impl NdiDevice {
             Err(code) => return self.error(code, out),
         };
         self.session.apply(&cmd, &reply);
+        let start = out.len();
         if encode_reply(&reply, out).is_err() {
             self.error(ErrorCode::INVALID_COMMAND, out);
+        } else if matches!(reply, Reply::Bx(_)) && std::mem::take(&mut self.corrupt_next) {
+            nan_in_bx(out.get_mut(start..).unwrap_or_default());
         }
     }
 
@@ -270,7 +282,12 @@ impl NdiDevice {
         if let Some(f) = self.truth.frame(now) {
             self.latest = Some(f);
         }
-        let frame = self.frame_number(now);
+        // The frame the truth measured, where it numbers them (a BX asked twice within one
+        // camera frame reports the same frame); the device's own clock otherwise.
+        let frame = self.latest.as_ref().map_or_else(
+            || self.frame_number(now),
+            |f| (f.frame_number & 0xFFFF_FFFF) as u32,
+        );
         let report_oov = options.0 & ReplyOptions::OUT_OF_VOLUME != 0;
         let mut tools = Vec::new();
         for slot in self.slots.iter_mut() {
@@ -339,6 +356,22 @@ impl NdiDevice {
             tools,
             system_status: SystemStatus(0),
         }
+    }
+}
+
+/// Writes a NaN over q0 of the first tool of a BX reply when that tool is valid, and fixes the
+/// body's CRC (§3.5 layout: 6-byte header, handle count, handle, status 0x01, then q0).
+fn nan_in_bx(reply: &mut [u8]) {
+    let n = reply.len();
+    if n < 6 + 3 + 4 + 2 || reply.get(8) != Some(&0x01) {
+        return;
+    }
+    if let Some(q0) = reply.get_mut(9..13) {
+        q0.copy_from_slice(&f32::NAN.to_le_bytes());
+    }
+    let crc = crc16(reply.get(6..n - 2).unwrap_or(&[]));
+    if let Some(c) = reply.get_mut(n - 2..) {
+        c.copy_from_slice(&crc.to_le_bytes());
     }
 }
 

@@ -206,6 +206,11 @@ impl NdiTracker {
         Ok(t)
     }
 
+    /// When the poll command still unanswered was sent, if one is.
+    pub fn awaiting_reply_since(&self) -> Option<TimeUs> {
+        self.outstanding
+    }
+
     pub fn faults(&self) -> &FaultLog {
         &self.faults
     }

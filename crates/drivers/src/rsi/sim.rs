@@ -237,6 +237,14 @@ impl<T: RobotTruth> RsiSim<T> {
         increment_between(&Isometry3::identity(), &self.applied)
     }
 
+    /// Sends `bytes` to the workstation as one datagram instead of a `<Rob>` (fault injection).
+    pub fn send_raw(&self, bytes: &[u8]) -> Result<(), DeviceError> {
+        self.socket
+            .send_to(bytes, self.target)
+            .map(|_| ())
+            .map_err(|e| DeviceError::Io(e.to_string()))
+    }
+
     /// One controller cycle at `now`: judge the replies to the last `<Rob>`, then send the next.
     pub fn step(&mut self, now: TimeUs) -> SimState {
         self.read_replies();

@@ -1,0 +1,378 @@
+//! The second way to run the loop (issue 5, item 8): every device behind its real protocol on
+//! loopback, in lockstep. The system's robot simulator (KUKA RSI or MELFA MXT) and tracker
+//! simulator (ART DTrack or NDI Combined API over TCP) run on one [`SharedWorld`]; the
+//! workstation's own drivers talk to them through sockets; one thread steps both sides in
+//! virtual time, as fast as the machine allows. Each exchange waits (bounded) until what a
+//! simulator sent has arrived, so a run is as deterministic as the world behind it.
+//!
+//! Wire faults are made where the bytes are: a silent device is not stepped, a damaged robot
+//! message is sent as a datagram in place of its state, a NaN pose goes out in a tracker frame
+//! (DTrack text, NDI binary reply) and the driver's decoder refuses it.
+
+use std::time::{Duration, Instant};
+
+use otodrill_devices::{
+    DeviceError, MarkerId, Robot, RobotCommand, RobotState, Sample, TimeUs, Tracker, TrackerFrame,
+};
+use otodrill_drivers::dtrack::sim::{DtrackSim, DtrackSimConfig};
+use otodrill_drivers::dtrack::{DtrackConfig, DtrackTracker};
+use otodrill_drivers::melfa::sim::{MelfaSim, MelfaSimConfig};
+use otodrill_drivers::melfa::{MelfaConfig, MelfaDriver};
+use otodrill_drivers::ndi::{NdiConfig, NdiDevice, NdiDeviceConfig, NdiSim, NdiTracker};
+use otodrill_drivers::rsi::sim::{RsiSim, RsiSimConfig};
+use otodrill_drivers::rsi::{RsiConfig, RsiServer};
+use otodrill_drivers::url::DeviceUrl;
+use otodrill_formats::system::{CorrectionMode, RobotKind, SystemConfig, TrackerKind};
+use otodrill_protocols::rsi::CorrectionMode as RsiMode;
+use otodrill_world::seam::SharedWorld;
+
+use crate::link::{GARBAGE_ROB, Link, NAN_DTRACK_FRAME, SPINDLE_RPM, Tap, WireFaults};
+
+/// How long an exchange waits for a datagram a simulator has sent (loopback delivers at once;
+/// this only absorbs a loaded machine).
+const DELIVERY: Duration = Duration::from_secs(1);
+
+/// A MELFA monitor packet as the controller's broken sender might send it: too short.
+const GARBAGE_MXT: &[u8] = &[0u8; 17];
+
+/// Why the loopback session could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum LoopbackError {
+    #[error("{0}: {1}")]
+    Device(&'static str, DeviceError),
+    #[error("{0}: {1}")]
+    Io(&'static str, std::io::Error),
+    #[error("the robot simulator never answered the driver")]
+    NoRobot,
+    #[error("the NDI simulator's thread failed during setup")]
+    NdiSetup,
+}
+
+enum RobotPair {
+    Rsi {
+        server: Box<RsiServer>,
+        sim: Box<RsiSim<SharedWorld>>,
+    },
+    Melfa {
+        driver: Box<MelfaDriver>,
+        sim: Box<MelfaSim<SharedWorld>>,
+    },
+}
+
+enum TrackerPair {
+    Dtrack {
+        rx: Box<DtrackTracker>,
+        sim: Box<DtrackSim>,
+    },
+    Ndi {
+        host: Box<NdiTracker>,
+        sim: Box<NdiSim>,
+    },
+}
+
+/// The system's devices on loopback, stepped in lockstep with the loop.
+pub struct Loopback {
+    world: SharedWorld,
+    robot: RobotPair,
+    tracker: TrackerPair,
+    link_cycle_us: i64,
+    next_tick: TimeUs,
+    /// The robot's newest state since the last exchange, and the decode failures seen.
+    robot_state: Option<Sample<RobotState>>,
+    malformed: u32,
+}
+
+fn tool_ids(cfg: &SystemConfig) -> Vec<MarkerId> {
+    cfg.tools.iter().map(|t| MarkerId(t.name.clone())).collect()
+}
+
+fn lo() -> std::net::SocketAddr {
+    std::net::SocketAddr::from(([127, 0, 0, 1], 0))
+}
+
+impl Loopback {
+    /// Starts the system's robot and tracker simulators on `world` and connects the drivers;
+    /// returns once the robot link is up (the handshake costs a few link cycles of world time).
+    pub fn start(cfg: &SystemConfig, world: SharedWorld) -> Result<Self, LoopbackError> {
+        let link_cycle_us =
+            (cfg.robot.link_cycle_ms.unwrap_or(cfg.robot.cycle_ms) * 1e3).round() as i64;
+        let robot = robot_pair(cfg, &world, link_cycle_us)?;
+        let tracker = tracker_pair(cfg, &world)?;
+        let now = world.lock().now();
+        let mut link = Self {
+            world,
+            robot,
+            tracker,
+            link_cycle_us,
+            next_tick: now,
+            robot_state: None,
+            malformed: 0,
+        };
+        link.handshake()?;
+        Ok(link)
+    }
+
+    /// Link cycles until the driver holds the robot's state.
+    fn handshake(&mut self) -> Result<(), LoopbackError> {
+        for _ in 0..20 {
+            let t = self.next_tick;
+            self.robot_tick(t, WireFaults::default());
+            self.next_tick = TimeUs(t.0 + self.link_cycle_us);
+            if self.robot_state.is_some() {
+                self.malformed = 0;
+                return Ok(());
+            }
+        }
+        Err(LoopbackError::NoRobot)
+    }
+
+    /// One robot link cycle at `t`: the simulator sends (or, faulted, sends garbage or
+    /// nothing), the driver reads and answers.
+    fn robot_tick(&mut self, t: TimeUs, f: WireFaults) {
+        let result = match &mut self.robot {
+            RobotPair::Rsi { server, sim } => {
+                let sent = sim.stats().sent;
+                if f.robot_garbage {
+                    let _ = sim.send_raw(GARBAGE_ROB);
+                } else if !f.robot_silent {
+                    sim.step(t);
+                }
+                if f.robot_garbage || sim.stats().sent > sent {
+                    let _ = server.wait_readable(DELIVERY);
+                }
+                server.poll(t)
+            }
+            RobotPair::Melfa { driver, sim } => {
+                let sent = sim.stats().sent;
+                if f.robot_garbage {
+                    let _ = sim.send_raw(GARBAGE_MXT);
+                } else if !f.robot_silent {
+                    sim.step(t);
+                }
+                if f.robot_garbage || sim.stats().sent > sent {
+                    let _ = driver.wait_readable(DELIVERY);
+                }
+                driver.poll(t)
+            }
+        };
+        match result {
+            Ok(Some(s)) => self.robot_state = Some(s),
+            Err(DeviceError::Protocol(_)) => self.malformed += 1,
+            Ok(None) | Err(_) => {}
+        }
+    }
+
+    /// The tracker at the loop's cycle `t`.
+    fn tracker_cycle(
+        &mut self,
+        t: TimeUs,
+        f: WireFaults,
+    ) -> Result<Option<TrackerFrame>, DeviceError> {
+        match &mut self.tracker {
+            TrackerPair::Dtrack { rx, sim } => {
+                let sent = if f.tracker_silent {
+                    false
+                } else if f.nan_pose {
+                    sim.send_raw(NAN_DTRACK_FRAME).is_ok()
+                } else {
+                    sim.step(t).is_ok_and(|n| n > 0)
+                };
+                if sent {
+                    let _ = rx.wait_readable(DELIVERY);
+                }
+                rx.poll(t)
+            }
+            TrackerPair::Ndi { host, sim } => {
+                // The host asks (BX, when due), the device answers at once, the host reads.
+                let first = host.poll(t);
+                let asked = host.awaiting_reply_since();
+                if f.tracker_silent || asked.is_none() {
+                    return first;
+                }
+                if f.nan_pose {
+                    sim.device_mut().corrupt_next_reply();
+                }
+                let _ = sim.step(t);
+                let start = Instant::now();
+                loop {
+                    let r = host.poll(t);
+                    if host.awaiting_reply_since() != asked || start.elapsed() > DELIVERY {
+                        break r;
+                    }
+                    std::thread::yield_now();
+                }
+            }
+        }
+    }
+}
+
+impl Link for Loopback {
+    fn world(&self) -> Option<&SharedWorld> {
+        Some(&self.world)
+    }
+
+    fn exchange(&mut self, t: TimeUs, faults: WireFaults) -> Tap {
+        while self.next_tick <= t {
+            let tick = self.next_tick;
+            self.robot_tick(tick, faults);
+            self.next_tick = TimeUs(tick.0 + self.link_cycle_us);
+        }
+        let frame = match self.tracker_cycle(t, faults) {
+            Ok(f) => f,
+            Err(DeviceError::Protocol(_)) => {
+                self.malformed += 1;
+                None
+            }
+            Err(_) => None,
+        };
+        // The world goes on even while both devices are silent.
+        self.world.lock().advance_to(t);
+        Tap {
+            frame,
+            robot: self.robot_state.take(),
+            malformed: std::mem::take(&mut self.malformed),
+        }
+    }
+
+    fn send(&mut self, t: TimeUs, command: &RobotCommand, spindle_on: bool) {
+        self.world
+            .lock()
+            .spindle_mut()
+            .set(if spindle_on { SPINDLE_RPM } else { 0.0 });
+        // A refused command (the link stopped or ended) leaves the robot holding; the loop
+        // sees the silent link next cycle.
+        let _ = match &mut self.robot {
+            RobotPair::Rsi { server, .. } => server.servo(t, *command),
+            RobotPair::Melfa { driver, .. } => driver.servo(t, *command),
+        };
+    }
+
+    fn spindle_at_speed(&mut self) -> bool {
+        self.world.lock().spindle_mut().cutting()
+    }
+}
+
+fn robot_pair(
+    cfg: &SystemConfig,
+    world: &SharedWorld,
+    cycle_us: i64,
+) -> Result<RobotPair, LoopbackError> {
+    let dev = |what| move |e| LoopbackError::Device(what, e);
+    match cfg.robot.kind {
+        RobotKind::KukaRsi => {
+            let mode = match cfg.robot.correction_mode {
+                Some(CorrectionMode::Absolute) => RsiMode::Absolute,
+                _ => RsiMode::Relative,
+            };
+            let server = RsiServer::bind(
+                lo(),
+                RsiConfig {
+                    cycle_us,
+                    mode,
+                    ..RsiConfig::default()
+                },
+            )
+            .map_err(dev("RSI server"))?;
+            let sim_config = RsiSimConfig {
+                cycle_us,
+                mode,
+                ..RsiSimConfig::default()
+            };
+            let to = server.local_addr().map_err(dev("RSI server"))?;
+            let sim = RsiSim::new(lo(), to, sim_config, world.clone()).map_err(dev("RSI sim"))?;
+            Ok(RobotPair::Rsi {
+                server: Box::new(server),
+                sim: Box::new(sim),
+            })
+        }
+        RobotKind::MelfaMxt => {
+            let sim_config = MelfaSimConfig {
+                cycle_us,
+                ..MelfaSimConfig::default()
+            };
+            let sim = MelfaSim::bind(lo(), sim_config, world.clone()).map_err(dev("MELFA sim"))?;
+            let to = sim.local_addr().map_err(dev("MELFA sim"))?;
+            let driver = MelfaDriver::connect(
+                lo(),
+                to,
+                MelfaConfig {
+                    link_cycle_us: cycle_us,
+                    ..MelfaConfig::default()
+                },
+            )
+            .map_err(dev("MELFA driver"))?;
+            Ok(RobotPair::Melfa {
+                driver: Box::new(driver),
+                sim: Box::new(sim),
+            })
+        }
+    }
+}
+
+fn tracker_pair(cfg: &SystemConfig, world: &SharedWorld) -> Result<TrackerPair, LoopbackError> {
+    let ids = tool_ids(cfg);
+    let rate = cfg.tracker.rate_hz;
+    let latency_us = (cfg.tracker.latency_ms * 1e3).round() as i64;
+    match cfg.tracker.kind {
+        TrackerKind::Dtrack => {
+            let rx = DtrackTracker::bind(
+                "127.0.0.1:0",
+                DtrackConfig {
+                    rate_hz: rate,
+                    latency_us,
+                    names: (0u32..).zip(ids.iter().map(|m| m.0.clone())).collect(),
+                },
+            )
+            .map_err(|e| LoopbackError::Device("DTrack receiver", e))?;
+            let to = rx
+                .local_addr()
+                .map_err(|e| LoopbackError::Io("DTrack receiver", e))?;
+            let sim = DtrackSim::new(
+                &to.to_string(),
+                DtrackSimConfig::new(ids, rate),
+                Box::new(world.clone()),
+            )
+            .map_err(|e| LoopbackError::Io("DTrack simulator", e))?;
+            Ok(TrackerPair::Dtrack {
+                rx: Box::new(rx),
+                sim: Box::new(sim),
+            })
+        }
+        TrackerKind::Ndi => ndi_pair(&ids, rate, latency_us, world),
+    }
+}
+
+/// The NDI device on TCP: the session's setup (INIT ... TSTART) is a blocking exchange, so the
+/// simulator answers it from its own thread; tracking then runs in lockstep. The tools are
+/// wired at port handles 0A, 0B, ... (no ROM files needed on loopback).
+fn ndi_pair(
+    ids: &[MarkerId],
+    rate: f64,
+    latency_us: i64,
+    world: &SharedWorld,
+) -> Result<TrackerPair, LoopbackError> {
+    let device = NdiDevice::new(
+        NdiDeviceConfig::split(ids, ids.len(), rate),
+        Box::new(world.clone()),
+    );
+    let sim = NdiSim::tcp("127.0.0.1:0", device).map_err(|e| LoopbackError::Io("NDI sim", e))?;
+    let url = DeviceUrl::NdiTcp {
+        host: sim.address(),
+    };
+    let handle = sim.spawn();
+    let host = NdiTracker::connect(
+        &url,
+        NdiConfig {
+            rate_hz: rate,
+            latency_us,
+            names: (0x0Au8..).zip(ids.iter().map(|m| m.0.clone())).collect(),
+            ..NdiConfig::default()
+        },
+    )
+    .map_err(|e| LoopbackError::Device("NDI host", e))?;
+    let sim = handle.stop().ok_or(LoopbackError::NdiSetup)?;
+    Ok(TrackerPair::Ndi {
+        host: Box::new(host),
+        sim: Box::new(sim),
+    })
+}
