@@ -126,14 +126,15 @@ pub fn run_with_faults(
     let at = |s: f64| TimeUs(start.0 + (s * 1e6) as i64);
     let mut applied = vec![false; faults.len()];
     let fault_at = faults.iter().map(|f| at(f.at_s)).min();
-    let script = steady_operator(script_start, 1.0);
+    let mut operator = steady_operator(script_start, 1.0);
     let until = TimeUs(start.0 + 300_000_000);
     let s = run(
         link.as_mut(),
         &mut lp,
-        &script,
+        &mut operator,
         (entry, target),
         until,
+        None,
         |w, t| {
             let mut wire = WireFaults::default();
             if let Some(w) = w {

@@ -344,9 +344,14 @@ pub fn drill_channel(
 ) -> Result<RunSummary, ExperimentError> {
     let world = link.world().ok_or(ExperimentError::NoWorld)?.clone();
     let (mut lp, start) = drill_setup(&world.lock(), config, setup0, prep, entry, target)?;
-    let script = steady_operator(start, 1.0);
     let until = TimeUs(start.0 + 300_000_000);
-    Ok(run(link, &mut lp, &script, truth_line, until, |_, _| {
-        Default::default()
-    }))
+    Ok(run(
+        link,
+        &mut lp,
+        &mut steady_operator(start, 1.0),
+        truth_line,
+        until,
+        None,
+        |_, _| Default::default(),
+    ))
 }

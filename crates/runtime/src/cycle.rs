@@ -161,6 +161,11 @@ impl ControlLoop {
         &self.config
     }
 
+    /// What registration and calibration established, and the channel.
+    pub fn setup(&self) -> &Setup {
+        &self.setup
+    }
+
     pub fn supervisor(&self) -> &Supervisor {
         &self.supervisor
     }

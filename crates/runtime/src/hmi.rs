@@ -44,6 +44,21 @@ pub struct ScriptSegment {
     pub speed_mm_s: f64,
 }
 
+/// A source of the operator's input, asked once per control cycle of `dt_s`.
+pub trait Operator {
+    fn input(&mut self, now: TimeUs, dt_s: f64) -> HmiInput;
+}
+
+/// A scripted operator (experiments): the segments in time order.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Script(pub Vec<ScriptSegment>);
+
+impl Operator for Script {
+    fn input(&mut self, now: TimeUs, dt_s: f64) -> HmiInput {
+        scripted(&self.0, now, dt_s)
+    }
+}
+
 /// The input of a script at `now` for a cycle of `dt_s`.
 pub fn scripted(script: &[ScriptSegment], now: TimeUs, dt_s: f64) -> HmiInput {
     match script.iter().find(|s| (s.from..s.until).contains(&now)) {

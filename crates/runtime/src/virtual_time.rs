@@ -13,9 +13,10 @@ use otodrill_geometry::frames::{Cam, Rob, Tcp, Tool};
 use otodrill_world::world::World;
 
 use crate::cycle::{ControlLoop, Inputs, LoopConfig, Outputs};
-use crate::hmi::{ScriptSegment, scripted};
+use crate::hmi::{Operator, Script, ScriptSegment};
 use crate::link::{Link, WireFaults};
 use crate::procedure::State;
+use crate::record::Recorder;
 use crate::safety::SafetyLimits;
 
 /// The share of the step limits' largest acceleration taken as the fusion's process noise.
@@ -159,28 +160,33 @@ pub struct RunSummary {
     /// The cycles in which the supervisor saw evidence of some fault (before persistence).
     pub evidence: Vec<TimeUs>,
     pub outputs_last: Option<Outputs>,
+    /// Why the recording stopped early, if it did.
+    pub record_error: Option<String>,
 }
 
 /// A scripted operator who holds the control and advances at `speed_mm_s` from `start`.
-pub fn steady_operator(start: TimeUs, speed_mm_s: f64) -> Vec<ScriptSegment> {
-    vec![ScriptSegment {
+pub fn steady_operator(start: TimeUs, speed_mm_s: f64) -> Script {
+    Script(vec![ScriptSegment {
         from: start,
         until: TimeUs(i64::MAX),
         speed_mm_s,
-    }]
+    }])
 }
 
-/// Runs `lp` over `link` until the procedure is done or faulted, or `until`. `channel` is
-/// the planned line in the mounted block's frame (for the true deviations, where the link has
-/// a world). `each` is called once per cycle before the devices run, with the world (where
-/// there is one) and the cycle's time, and returns the wire faults of the cycle (fault
-/// injection).
+/// Runs `lp` over `link` with `operator` until the procedure is done or faulted, or `until`.
+/// `channel` is the planned line in the mounted block's frame (for the true deviations, where
+/// the link has a world). `recorder`, if given, records every cycle's inputs and outputs (it
+/// must have been created for `lp` before its first cycle; a failed write ends the recording,
+/// not the run, and is reported). `each` is called once per cycle before the devices run, with
+/// the world (where there is one) and the cycle's time, and returns the wire faults of the
+/// cycle (fault injection).
 pub fn run(
     link: &mut dyn Link,
     lp: &mut ControlLoop,
-    script: &[ScriptSegment],
+    operator: &mut dyn Operator,
     channel: (Point3<f64>, Point3<f64>),
     until: TimeUs,
+    mut recorder: Option<&mut Recorder>,
     mut each: impl FnMut(Option<&mut World>, TimeUs) -> WireFaults,
 ) -> RunSummary {
     let cycle_us = lp.config().cycle_us;
@@ -194,6 +200,7 @@ pub fn run(
         deepest_tip: None,
         evidence: Vec::new(),
         outputs_last: None,
+        record_error: None,
     };
     let mut t = link.world().map_or(TimeUs(0), |w| w.lock().now());
     while t < until {
@@ -203,16 +210,21 @@ pub fn run(
             None => each(None, t),
         };
         let tap = link.exchange(t, faults);
-        let hmi = scripted(script, t, cycle_us as f64 * 1e-6);
+        let hmi = operator.input(t, cycle_us as f64 * 1e-6);
         let spindle_at_speed = link.spindle_at_speed();
-        let out = lp.cycle(&Inputs {
+        let inputs = Inputs {
             now: t,
             frame: tap.frame.as_ref(),
             robot: tap.robot.as_ref(),
             malformed: tap.malformed,
             hmi,
             spindle_at_speed,
-        });
+        };
+        let out = lp.cycle(&inputs);
+        if let Some(Err(e)) = recorder.as_mut().map(|r| r.cycle(&inputs, &out)) {
+            s.record_error = Some(e.to_string());
+            recorder = None;
+        }
         link.send(t, &out.command, out.spindle_on);
         if let Some(w) = link.world() {
             track_truth(&w.lock(), channel, &out, &mut s);

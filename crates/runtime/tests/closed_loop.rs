@@ -90,15 +90,16 @@ fn drill_one(
     )
     .unwrap();
     let mut lp = ControlLoop::new(loop_config(&cfg, fusion), setup, prepared()).unwrap();
-    let script = steady_operator(TimeUs(0), 1.0);
+    let mut operator = steady_operator(TimeUs(0), 1.0);
     let until = TimeUs(world.now().0 + 200_000_000);
     let shared = SharedWorld::new(world);
     let summary = run(
         &mut Direct::new(shared.clone()),
         &mut lp,
-        &script,
+        &mut operator,
         line,
         until,
+        None,
         |_, _| WireFaults::default(),
     );
     (summary, shared.lock().clone(), line)

@@ -4,20 +4,22 @@
 
 use std::path::Path;
 
-use nalgebra::{Vector3, Vector6};
+use nalgebra::Vector3;
 use otodrill_algorithms::trajectory::Channel;
-use otodrill_devices::{MarkerId, RobotCommand, RobotState, Sample, TimeUs};
+use otodrill_devices::{MarkerId, RobotCommand, TimeUs};
 use otodrill_formats::mcap;
 use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
-use otodrill_runtime::cycle::{ControlLoop, Inputs, Setup};
-use otodrill_runtime::hmi::{HmiInput, scripted};
+use otodrill_runtime::cycle::{ControlLoop, Outputs, Setup};
+use otodrill_runtime::hmi::{HmiInput, Operator};
+use otodrill_runtime::link::{Direct, WireFaults};
 use otodrill_runtime::procedure::{Event, Procedure, QualityGates, State};
 use otodrill_runtime::record::{
     GainOverrides, INPUTS_TOPIC, OUTPUTS_TOPIC, RecordError, Recorder, START_TOPIC, replay,
 };
-use otodrill_runtime::virtual_time::{loop_config, measure_fusion_noise, steady_operator};
+use otodrill_runtime::virtual_time::{loop_config, measure_fusion_noise, run, steady_operator};
 use otodrill_world::phantom::lateral_block;
+use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 
 /// Cycles recorded: 24 s of the Hannover robot's 12 ms, through alignment into drilling.
@@ -58,36 +60,18 @@ fn setup(world: &World) -> (Setup, Procedure) {
     (setup, p)
 }
 
-/// The robot's state as its driver would deliver it.
-fn robot_sample(world: &World) -> Sample<RobotState> {
-    let r = world.robot();
-    let state = RobotState {
-        measured_cp: Transform::from_isometry(r.measured_cp()),
-        joints_rad: r.encoders(),
-        cycle: r.cycles(),
-    };
-    Sample::valid(state, world.now(), world.now())
-}
+/// An operator given by a function of the cycle's time and length.
+struct Hmi<F>(F);
 
-/// Sends a cycle's command and spindle to the world.
-fn apply(world: &mut World, command: &RobotCommand, spindle_on: bool) {
-    world
-        .spindle_mut()
-        .set(if spindle_on { 10_000.0 } else { 0.0 });
-    if let RobotCommand::Step {
-        translation_mm: t,
-        rotation_rad: r,
-    } = command
-    {
-        world
-            .robot_mut()
-            .correct(&Vector6::new(t.x, t.y, t.z, r.x, r.y, r.z));
+impl<F: Fn(TimeUs, f64) -> HmiInput> Operator for Hmi<F> {
+    fn input(&mut self, now: TimeUs, dt_s: f64) -> HmiInput {
+        (self.0)(now, dt_s)
     }
 }
 
-/// Runs the loop against the world for `cycles` cycles with the operator's input `hmi`,
-/// recording it at `path`; the states it went through and the number of motion commands, or
-/// the recorder's first error.
+/// Runs the loop against the world for `cycles` cycles (through [`run`] and the direct link)
+/// with the operator's input `hmi`, recording it at `path`; the states it went through and
+/// the number of motion commands, or the recorder's first error.
 fn record(
     path: &Path,
     cycles: usize,
@@ -109,35 +93,52 @@ fn record(
     let mut recorder = Recorder::create(path, &config, &setup, &procedure)?;
     let mut lp = ControlLoop::new(config, setup, procedure).unwrap();
     let cycle_us = lp.config().cycle_us;
+    let until = TimeUs(world.now().0 + cycle_us * cycles as i64);
+    let c = lp.setup().channel;
+    let line = (
+        c.entry,
+        c.entry + c.direction().into_inner() * c.length_mm(),
+    );
+    let mut link = Direct::new(SharedWorld::new(world));
+    let s = run(
+        &mut link,
+        &mut lp,
+        &mut Hmi(hmi),
+        line,
+        until,
+        Some(&mut recorder),
+        |_, _| WireFaults::default(),
+    );
+    if let Some(e) = s.record_error {
+        return Err(RecordError::NotExact { what: e });
+    }
+    recorder.finish()?;
+    Ok(states_and_steps(path))
+}
+
+/// The states the recorded outputs went through and their number of motion commands.
+fn states_and_steps(path: &Path) -> (Vec<State>, usize) {
+    let file = mcap::read(&std::fs::read(path).unwrap()).unwrap();
+    let outputs = file
+        .channels
+        .iter()
+        .find(|c| c.topic == OUTPUTS_TOPIC)
+        .unwrap()
+        .id;
     let (mut states, mut steps) = (Vec::new(), 0);
-    for _ in 0..cycles {
-        let now = TimeUs(world.now().0 + cycle_us);
-        world.advance_to(now);
-        let frame = world.tracker_mut().poll(now);
-        let robot = robot_sample(&world);
-        let inputs = Inputs {
-            now,
-            frame: frame.as_ref(),
-            robot: Some(&robot),
-            malformed: 0,
-            hmi: hmi(now, cycle_us as f64 * 1e-6),
-            spindle_at_speed: world.spindle_mut().cutting(),
-        };
-        let out = lp.cycle(&inputs);
-        recorder.cycle(&inputs, &out)?;
-        apply(&mut world, &out.command, out.spindle_on);
+    for m in file.messages.iter().filter(|m| m.channel_id == outputs) {
+        let out: Outputs = serde_json::from_slice(&m.data).unwrap();
         if states.last() != Some(&out.state) {
             states.push(out.state);
         }
         steps += usize::from(out.command != RobotCommand::Hold);
     }
-    recorder.finish()?;
-    Ok((states, steps))
+    (states, steps)
 }
 
 /// The operator who holds the control and advances at 1 mm/s.
 fn steady(now: TimeUs, dt_s: f64) -> HmiInput {
-    scripted(&steady_operator(TimeUs(0), 1.0), now, dt_s)
+    steady_operator(TimeUs(0), 1.0).input(now, dt_s)
 }
 
 #[test]
