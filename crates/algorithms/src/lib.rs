@@ -6,6 +6,7 @@ pub mod calibration;
 pub mod control;
 pub mod kalman;
 pub mod patient_filter;
+pub mod prediction;
 pub mod registration;
 pub mod stats;
 pub mod trajectory;

@@ -20,8 +20,8 @@ use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 
 use crate::lateral::{
-    ExperimentError, Pipeline, Preparation, Wire, base_setup, calibrate, drill_channel, fusion,
-    open_link, preparation,
+    ExperimentError, Preparation, RunOptions, base_setup, calibrate, drill_channel, fusion,
+    idealised, open_link, preparation, registered_in,
 };
 use crate::procedures::{self as p, Bodies};
 
@@ -72,8 +72,7 @@ fn placement(turn_deg: f64) -> Isometry3<f64> {
 pub fn run_absolute(
     cfg: &SystemConfig,
     seed: u64,
-    pipeline: Pipeline,
-    wire: Wire,
+    opts: &RunOptions,
     ct: &CtParams,
 ) -> Result<AbsoluteResult, AbsoluteError> {
     let shared = SharedWorld::new(World::from_system(cfg, seed).map_err(ExperimentError::from)?);
@@ -110,16 +109,17 @@ pub fn run_absolute(
             target_lps_mm: pre_pose * c.target,
         })
         .collect();
-    let cal = calibrate(&mut world, cfg, &b)?;
+    let cal = idealised(calibrate(&mut world, cfg, &b)?, &world, opts.ideal);
     let truth = p::block_points_in_cam(&world, &block.spheres);
     let reg = p::register_spheres(&mut world, &b, &cal.pointer_tip, &img, &truth)
         .map_err(ExperimentError::from)?;
     let targets: Vec<Point3<f64>> = plan.iter().map(|t| t.target_lps_mm).collect();
     let prep = preparation(&cal, reg.fre_rms_mm, &img, &targets)?;
-    let setup0 = base_setup(&cal, reg.fixed_t_moving.inverse(), &b);
-    let config = loop_config(cfg, fusion(&mut world, &setup0, cfg, pipeline)?);
+    let pat_t_img = registered_in(reg.fixed_t_moving.inverse(), &world, opts.ideal, &pre_pose);
+    let setup0 = base_setup(&cal, pat_t_img, &b);
+    let config = loop_config(cfg, fusion(&mut world, &setup0, cfg, opts.pipeline)?);
     drop(world);
-    let mut link = open_link(cfg, &shared, wire)?;
+    let mut link = open_link(cfg, &shared, opts.wire)?;
     let mut failed = Vec::new();
     for (t, c) in plan.iter().zip(&block.channels) {
         let s = drill_channel(

@@ -25,19 +25,63 @@ use rand::SeedableRng;
 
 use crate::procedures::{self as p, Bodies, ProcedureError};
 
-/// Which pipeline to run: the paper's, or ours with every improvement.
+/// Which pipeline to run: the paper's, ours with every improvement, or the paper's with only
+/// some of the fusion's improvements (each one's own share).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Pipeline {
     Paper,
     Improved,
+    Fusion(Components),
+}
+
+impl Pipeline {
+    /// The fusion's components this pipeline runs.
+    pub fn components(self) -> Components {
+        match self {
+            Self::Paper => Components::PAPER,
+            Self::Improved => Components::ALL,
+            Self::Fusion(c) => c,
+        }
+    }
+}
+
+/// Which of the workstation's own estimates an experiment replaces by the simulation's truth
+/// (the error budget switches a source off this way).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Ideal {
+    /// The true drill tip and robot base instead of the calibrated ones.
+    pub calibration: bool,
+    /// The phantom's true pose instead of the pointer registration.
+    pub registration: bool,
+}
+
+/// How an experiment runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunOptions {
+    pub pipeline: Pipeline,
+    pub wire: Wire,
+    pub ideal: Ideal,
+}
+
+impl RunOptions {
+    /// `pipeline` over the real protocols on loopback, nothing idealised.
+    pub fn new(pipeline: Pipeline) -> Self {
+        Self {
+            pipeline,
+            wire: Wire::Loopback,
+            ideal: Ideal::default(),
+        }
+    }
 }
 
 /// How the drilling reaches the devices: the world directly (virtual time, no protocol), or
-/// every device behind its real protocol on loopback, in lockstep (the demo's way).
+/// every device behind its real protocol on loopback, in lockstep (the demo's way), as fast as
+/// the machine allows or paced in real time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Wire {
     Direct,
     Loopback,
+    LoopbackRealtime,
 }
 
 /// Opens the system's devices on `world` for drilling.
@@ -49,6 +93,7 @@ pub fn open_link(
     Ok(match wire {
         Wire::Direct => Box::new(Direct::new(world.clone())),
         Wire::Loopback => Box::new(Loopback::start(cfg, world.clone())?),
+        Wire::LoopbackRealtime => Box::new(Loopback::start(cfg, world.clone())?.paced()),
     })
 }
 
@@ -103,13 +148,12 @@ fn gates() -> QualityGates {
 }
 
 /// Runs the lateral experiment on `cfg`'s system with `seed`, drilling `holes` of the 24
-/// (all when `None`) over `wire`. `progress` is called after each hole.
+/// (all when `None`). `progress` is called after each hole.
 pub fn run_lateral(
     cfg: &SystemConfig,
     seed: u64,
-    pipeline: Pipeline,
+    opts: &RunOptions,
     holes: Option<usize>,
-    wire: Wire,
     mut progress: impl FnMut(usize, usize),
 ) -> Result<LateralResult, ExperimentError> {
     let shared = SharedWorld::new(World::from_system(cfg, seed)?);
@@ -117,17 +161,18 @@ pub fn run_lateral(
     let block = lateral_block_from(&cfg.sim.phantoms.lateral);
     world.mount(block.clone());
     let b = Bodies::default();
-    let cal = calibrate(&mut world, cfg, &b)?;
+    let cal = idealised(calibrate(&mut world, cfg, &b)?, &world, opts.ideal);
     // Image space of the lateral experiment: the block's own frame, spheres by calliper.
     let img = block.measured_spheres(cfg.sim.phantoms.lateral.calliper_resolution_mm);
     let truth = p::block_points_in_cam(&world, &block.spheres);
     let reg = p::register_spheres(&mut world, &b, &cal.pointer_tip, &img, &truth)?;
     let targets: Vec<Point3<f64>> = block.channels.iter().map(|c| c.target).collect();
     let prep = preparation(&cal, reg.fre_rms_mm, &img, &targets)?;
-    let setup0 = base_setup(&cal, reg.fixed_t_moving.inverse(), &b);
-    let config = loop_config(cfg, fusion(&mut world, &setup0, cfg, pipeline)?);
+    let pat_t_img = registered(reg.fixed_t_moving.inverse(), &world, opts.ideal);
+    let setup0 = base_setup(&cal, pat_t_img, &b);
+    let config = loop_config(cfg, fusion(&mut world, &setup0, cfg, opts.pipeline)?);
     drop(world);
-    let mut link = open_link(cfg, &shared, wire)?;
+    let mut link = open_link(cfg, &shared, opts.wire)?;
     let n = holes
         .unwrap_or(block.channels.len())
         .min(block.channels.len());
@@ -169,10 +214,42 @@ pub fn fusion(
 ) -> Result<FusionConfig, ExperimentError> {
     let f = measure_fusion_noise(world, &setup.markers, &setup.tool_t_tcp, 2_000_000, cfg)
         .ok_or(ExperimentError::Noise)?;
-    Ok(match pipeline {
-        Pipeline::Paper => f,
-        Pipeline::Improved => f.with(Components::ALL),
-    })
+    Ok(f.with(pipeline.components()))
+}
+
+/// The calibration, or with `ideal.calibration` the scene's true drill tip and robot base
+/// (the procedures still ran, so the simulation's random streams are the same either way).
+pub fn idealised(mut c: Calibrated, world: &World, ideal: Ideal) -> Calibrated {
+    if ideal.calibration {
+        c.tool_t_tcp = Transform::from_isometry(world.scene().tool_t_tcp);
+        c.rob_t_base = Transform::from_isometry(world.scene().rob_t_base);
+        c.tcp_error_mm = 0.0;
+    }
+    c
+}
+
+/// The registration `pat_t_img`, or with `ideal.registration` the mounted phantom's true one
+/// (image space is the phantom's own frame as mounted; `img_t_block` maps the block frame
+/// into image space).
+pub fn registered(
+    pat_t_img: Transform<Pat, Img>,
+    world: &World,
+    ideal: Ideal,
+) -> Transform<Pat, Img> {
+    registered_in(pat_t_img, world, ideal, &Isometry3::identity())
+}
+
+/// [`registered`] for an image space in which the block sits at `img_t_block`.
+pub fn registered_in(
+    pat_t_img: Transform<Pat, Img>,
+    world: &World,
+    ideal: Ideal,
+    img_t_block: &Isometry3<f64>,
+) -> Transform<Pat, Img> {
+    match world.phantom().filter(|_| ideal.registration) {
+        Some(m) => Transform::from_isometry(m.pat_t_block * img_t_block.inverse()),
+        None => pat_t_img,
+    }
 }
 
 /// The numbers of the preparation, with the TRE predicted at the worst target.

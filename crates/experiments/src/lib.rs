@@ -5,8 +5,10 @@
 //! measures what the material shows.
 
 pub mod absolute;
+pub mod budget;
 pub mod faults;
 pub mod figures;
 pub mod fusion_figure;
 pub mod lateral;
+pub mod prediction;
 pub mod procedures;

@@ -1,7 +1,7 @@
 //! The absolute experiment end to end on the simulated Vanderbilt system.
 
 use otodrill_experiments::absolute::run_absolute;
-use otodrill_experiments::lateral::{Pipeline, Wire};
+use otodrill_experiments::lateral::{Pipeline, RunOptions};
 use otodrill_formats::system::SystemConfig;
 use otodrill_world::ct::CtParams;
 
@@ -12,7 +12,7 @@ fn six_channels_scanned_before_and_after() {
         voxel_mm: 0.4,
         ..CtParams::default()
     };
-    let r = run_absolute(&cfg, 2, Pipeline::Improved, Wire::Loopback, &ct).unwrap();
+    let r = run_absolute(&cfg, 2, &RunOptions::new(Pipeline::Improved), &ct).unwrap();
     eprintln!(
         "{:?}\n{:?}\ntarget {:?} axis {:?} failed {:?}",
         r.preparation, r.trajectories, r.target_error_mm, r.axis_error_mm, r.failed

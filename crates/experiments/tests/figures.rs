@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
 use otodrill_experiments::absolute::run_absolute;
 use otodrill_experiments::figures::{FigureError, fig12, fig12_plot, planned_and_drilled};
-use otodrill_experiments::lateral::{Pipeline, Wire};
+use otodrill_experiments::lateral::{Pipeline, RunOptions, Wire};
 use otodrill_formats::system::SystemConfig;
 use otodrill_imaging::synth::{Shape, add_gaussian_noise, paint};
 use otodrill_imaging::volume::{Volume, affine};
@@ -121,7 +121,16 @@ fn fig12_of_an_absolute_run_maps_the_plan_onto_its_channel() {
         voxel_mm: 0.4,
         ..CtParams::default()
     };
-    let r = run_absolute(&cfg, 3, Pipeline::Improved, Wire::Direct, &ct).unwrap();
+    let r = run_absolute(
+        &cfg,
+        3,
+        &RunOptions {
+            wire: Wire::Direct,
+            ..RunOptions::new(Pipeline::Improved)
+        },
+        &ct,
+    )
+    .unwrap();
     let plot = fig12_plot(&r, 0).unwrap();
     let [planned, drilled] = [&plot.lines[0], &plot.lines[1]];
     // Carried into the post-drill scan, the plan meets the channel within the paper's errors.

@@ -1,14 +1,21 @@
 //! The lateral experiment end to end on a few holes of each system, every device behind its
 //! real protocol on loopback.
 
-use otodrill_experiments::lateral::{Pipeline, Wire, run_lateral};
+use otodrill_experiments::lateral::{Pipeline, RunOptions, run_lateral};
 use otodrill_formats::system::SystemConfig;
 
 #[test]
 fn a_few_holes_on_each_system() {
     for system in ["hannover", "vanderbilt"] {
         let cfg = SystemConfig::from_embedded(system).unwrap().unwrap();
-        let r = run_lateral(&cfg, 1, Pipeline::Paper, Some(3), Wire::Loopback, |_, _| {}).unwrap();
+        let r = run_lateral(
+            &cfg,
+            1,
+            &RunOptions::new(Pipeline::Paper),
+            Some(3),
+            |_, _| {},
+        )
+        .unwrap();
         eprintln!(
             "{system}: {:?}\n top {:?}\n bottom {:?}\n failed {:?}",
             r.preparation, r.top, r.bottom, r.failed

@@ -4,10 +4,13 @@
 //! against real devices.
 
 pub mod cycle;
+pub mod evdev;
 pub mod hmi;
 pub mod link;
 pub mod lockstep;
 pub mod procedure;
+pub mod realtime;
 pub mod record;
 pub mod safety;
+pub mod terminal;
 pub mod virtual_time;

@@ -80,6 +80,8 @@ pub struct Loopback {
     /// The robot's newest state since the last exchange, and the decode failures seen.
     robot_state: Option<Sample<RobotState>>,
     malformed: u32,
+    /// Real-time pacing: the wall clock and virtual time when it began.
+    paced: Option<(Instant, TimeUs)>,
 }
 
 fn tool_ids(cfg: &SystemConfig) -> Vec<MarkerId> {
@@ -107,9 +109,26 @@ impl Loopback {
             next_tick: now,
             robot_state: None,
             malformed: 0,
+            paced: None,
         };
         link.handshake()?;
         Ok(link)
+    }
+
+    /// Paces the exchanges on the wall clock from now on: each cycle waits until its time has
+    /// come (a demonstration in real time; the results are those of the unpaced run).
+    pub fn paced(mut self) -> Self {
+        self.paced = Some((Instant::now(), self.world.lock().now()));
+        self
+    }
+
+    fn wait_for(&self, t: TimeUs) {
+        if let Some((wall, virt)) = self.paced {
+            let due = wall + Duration::from_micros(t.since(virt).max(0) as u64);
+            if let Some(d) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(d);
+            }
+        }
     }
 
     /// Link cycles until the driver holds the robot's state.
@@ -212,6 +231,7 @@ impl Link for Loopback {
     }
 
     fn exchange(&mut self, t: TimeUs, faults: WireFaults) -> Tap {
+        self.wait_for(t);
         while self.next_tick <= t {
             let tick = self.next_tick;
             self.robot_tick(tick, faults);

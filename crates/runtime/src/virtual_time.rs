@@ -4,9 +4,9 @@
 
 use nalgebra::{Isometry3, Point3};
 use otodrill_algorithms::control::{PiGains, PiLimits};
-use otodrill_algorithms::kalman::{ChannelNoise, FusionConfig, OpticalPose, estimate_static_noise};
+use otodrill_algorithms::kalman::{ChannelNoise, FusionConfig, estimate_static_noise};
 use otodrill_algorithms::patient_filter::PatientFilterParams;
-use otodrill_devices::TimeUs;
+use otodrill_devices::{MarkerId, TimeUs, TrackerFrame};
 use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Cam, Rob, Tcp, Tool};
@@ -84,41 +84,56 @@ pub fn loop_config(cfg: &SystemConfig, fusion: FusionConfig) -> LoopConfig {
 
 /// Records the optical TCP in `rob` with the robot still for `duration_us` and measures its
 /// noise (sec. 5.3: R from the tracker's noise, as the paper did), returning the fusion's
-/// configuration with that R. `paper` chooses the paper's filter or all improvements.
+/// configuration with that R ([`fusion_from_static`]).
 pub fn measure_fusion_noise(
     world: &mut World,
-    ids: &[otodrill_devices::MarkerId; 3],
+    ids: &[MarkerId; 3],
     tool_t_tcp: &Transform<Tool, Tcp>,
     duration_us: i64,
     cfg: &SystemConfig,
 ) -> Option<FusionConfig> {
-    let mut poses = Vec::new();
+    let mut frames = Vec::new();
     let end = world.now().0 + duration_us;
     while world.now().0 < end {
         let t = TimeUs(world.now().0 + 20_000);
         world.advance_to(t);
-        let Some(f) = world.tracker_mut().poll(t) else {
-            continue;
-        };
-        let get = |k: usize| {
-            f.markers
-                .iter()
-                .find(|m| m.id == ids[k])
-                .and_then(|m| m.pose.value().copied())
-        };
-        if let (Some(tool), Some(rob)) = (get(0), get(1)) {
-            let pose: Transform<Rob, Tcp> =
-                rob.relabel::<Cam, Rob>().inverse() * tool.relabel::<Cam, Tool>() * *tool_t_tcp;
-            poses.push(
-                OpticalPose {
-                    measured_at_us: f.measured_at.0,
-                    received_at_us: f.received_at.0,
-                    pose,
-                }
-                .pose,
-            );
-        }
+        frames.extend(world.tracker_mut().poll(t));
     }
+    fusion_from_static(&frames, ids, tool_t_tcp, cfg)
+}
+
+/// The optical TCP in `rob` (`rob_T_cam cam_T_tool tool_T_tcp`) of a frame that sees both the
+/// drill's marker (`ids[0]`) and the robot base's (`ids[1]`).
+pub fn optical_tcp(
+    frame: &TrackerFrame,
+    ids: &[MarkerId; 3],
+    tool_t_tcp: &Transform<Tool, Tcp>,
+) -> Option<Transform<Rob, Tcp>> {
+    let get = |k: usize| {
+        frame
+            .markers
+            .iter()
+            .find(|m| m.id == ids[k])
+            .and_then(|m| m.pose.value().copied())
+    };
+    let (tool, rob) = (get(0)?, get(1)?);
+    Some(rob.relabel::<Cam, Rob>().inverse() * tool.relabel::<Cam, Tool>() * *tool_t_tcp)
+}
+
+/// The fusion's configuration from the frames of a static recording (the robot holding still):
+/// R from the jitter of the optical TCP ([`estimate_static_noise`]), Q from the step limits;
+/// `None` with fewer than two frames that see the drill and the robot base. The paper's
+/// filter: callers choose the improvements with [`FusionConfig::with`].
+pub fn fusion_from_static(
+    frames: &[TrackerFrame],
+    ids: &[MarkerId; 3],
+    tool_t_tcp: &Transform<Tool, Tcp>,
+    cfg: &SystemConfig,
+) -> Option<FusionConfig> {
+    let poses: Vec<Transform<Rob, Tcp>> = frames
+        .iter()
+        .filter_map(|f| optical_tcp(f, ids, tool_t_tcp))
+        .collect();
     let noise = estimate_static_noise(&poses)?;
     let step_s = cfg.kalman.sample_time_s;
     // Process noise: a tenth of the largest acceleration the step limits allow (a full step

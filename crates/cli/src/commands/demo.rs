@@ -13,7 +13,9 @@ use otodrill_algorithms::stats::{
     DeviationStats, PAPER_TABLE_1, deviation_stats, ellipse_factor, paper_factor,
 };
 use otodrill_experiments::absolute::{AbsoluteResult, run_absolute};
-use otodrill_experiments::lateral::{LateralResult, Pipeline, Wire, run_lateral};
+use otodrill_experiments::figures::fig12;
+use otodrill_experiments::fusion_figure::{FILE_STEM, write_fusion_figure};
+use otodrill_experiments::lateral::{LateralResult, Pipeline, RunOptions, Wire, run_lateral};
 use otodrill_formats::system::SystemConfig;
 use otodrill_report::{DeviationPlot, Ellipse, save};
 use otodrill_world::ct::CtParams;
@@ -25,33 +27,43 @@ use super::stats::stats_json;
 pub struct Args {
     /// Run one system (a system file, or `hannover` / `vanderbilt`); default: both built-in ones.
     #[arg(long)]
-    system: Option<PathBuf>,
+    pub(super) system: Option<PathBuf>,
     /// Seed of the whole simulation; the same seed gives the same report.json.
     #[arg(long, default_value_t = 2010)]
-    seed: u64,
+    pub(super) seed: u64,
     /// Folder for report.json, report.md and the figures.
     #[arg(long, default_value = "out")]
-    out: PathBuf,
+    pub(super) out: PathBuf,
     /// The paper's filters, or ours with every improvement.
     #[arg(long, value_enum, default_value = "improved")]
-    pipeline: PipelineArg,
+    pub(super) pipeline: PipelineArg,
     /// Drill only the first N holes of the 24 (a quick look).
     #[arg(long)]
-    holes: Option<usize>,
+    pub(super) holes: Option<usize>,
     /// Also write the absolute experiment's CT scans (NIfTI, about 100 MB each).
     #[arg(long)]
-    write_ct: bool,
+    pub(super) write_ct: bool,
+    /// Pace the simulated devices on the wall clock (a demonstration; results as without).
+    #[arg(long)]
+    pub(super) realtime: bool,
+    /// Also run the other pipeline on the same seed (report-paper.json, report-improved.json)
+    /// and each fusion improvement alone, with a comparison table.
+    #[arg(long)]
+    pub(super) compare: bool,
+    /// Also run the error budget: the lateral experiment with each error source switched off.
+    #[arg(long)]
+    pub(super) budget: bool,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
-enum PipelineArg {
+pub(super) enum PipelineArg {
     Paper,
     Improved,
 }
 
 const CONFIDENCE: f64 = 0.999;
 
-fn systems(arg: &Option<PathBuf>) -> anyhow::Result<Vec<SystemConfig>> {
+pub(super) fn systems(arg: &Option<PathBuf>) -> anyhow::Result<Vec<SystemConfig>> {
     match arg {
         Some(p) => Ok(vec![SystemConfig::load(&p.to_string_lossy())?]),
         None => Ok(vec![
@@ -85,33 +97,40 @@ fn figure(title: &str, d: &[[f64; 2]], st: &DeviationStats, stem: &Path) -> anyh
 
 /// One system's lateral result, as Table 1's two rows and their figures, and its absolute
 /// result where that experiment ran.
-struct SystemRows {
-    name: String,
-    result: LateralResult,
-    faces: Vec<(&'static str, DeviationStats)>,
-    absolute: Option<AbsoluteResult>,
+pub(super) struct SystemRows {
+    pub(super) name: String,
+    pub(super) result: LateralResult,
+    pub(super) faces: Vec<(&'static str, DeviationStats)>,
+    pub(super) absolute: Option<AbsoluteResult>,
 }
 
 /// The paper's absolute results (sec. 6.4): target error and axis error at the target, mm.
 const PAPER_ABSOLUTE: [(f64, f64); 2] = [(0.62, 0.25), (0.56, 0.27)];
 
 /// "hannover" as a title: "Hannover".
-fn title(name: &str) -> String {
+pub(super) fn title(name: &str) -> String {
     let mut c = name.chars();
     c.next()
         .map_or(String::new(), |f| f.to_uppercase().chain(c).collect())
 }
 
-fn analyse(name: &str, result: LateralResult, out: &Path) -> anyhow::Result<SystemRows> {
+/// Table 1's statistics of both faces; with `out`, their figures too.
+pub(super) fn analyse(
+    name: &str,
+    result: LateralResult,
+    out: Option<&Path>,
+) -> anyhow::Result<SystemRows> {
     let mut faces = Vec::new();
     for (face, d) in [("top", &result.top), ("bottom", &result.bottom)] {
         let st = deviation_stats(d, CONFIDENCE).with_context(|| format!("{name}, {face} side"))?;
-        figure(
-            &format!("{}, {face} side (simulated)", title(name)),
-            d,
-            &st,
-            &out.join(format!("lateral-{name}-{face}")),
-        )?;
+        if let Some(out) = out {
+            figure(
+                &format!("{}, {face} side (simulated)", title(name)),
+                d,
+                &st,
+                &out.join(format!("lateral-{name}-{face}")),
+            )?;
+        }
         faces.push((face, st));
     }
     Ok(SystemRows {
@@ -171,7 +190,7 @@ fn table(rows: &[SystemRows]) -> String {
     md
 }
 
-fn system_json(r: &SystemRows) -> Value {
+pub(super) fn system_json(r: &SystemRows) -> Value {
     let face = |name: &str| {
         r.faces
             .iter()
@@ -231,6 +250,17 @@ fn markdown(rows: &[SystemRows], seed: u64, pipeline: &str) -> String {
                 a.axis_error_mm.1
             );
             md.push_str("The plan is written beside this report as `plan.mrk.json` for 3D Slicer; `--write-ct` adds the pre- and post-drill scans (`ct-pre.nii.gz`, `ct-post.nii.gz`).\n\n");
+            for t in a
+                .plan
+                .iter()
+                .filter(|t| !a.failed.iter().any(|(n, _)| n == &t.label))
+            {
+                let _ = writeln!(
+                    md,
+                    "![Fig. 12 {0}: planned (green) and drilled (red) in the post-drill CT](fig12-{0}.png)\n",
+                    t.label
+                );
+            }
         }
     }
     for r in rows {
@@ -252,26 +282,136 @@ fn markdown(rows: &[SystemRows], seed: u64, pipeline: &str) -> String {
     md
 }
 
-/// The absolute experiment, with its scans and plan written for 3D Slicer.
+/// The absolute experiment; with `out`, its plan, Fig. 12 per trajectory (and with `write_ct`
+/// its scans) for 3D Slicer.
 fn absolute(
     cfg: &SystemConfig,
     seed: u64,
-    pipeline: Pipeline,
-    out: &Path,
+    opts: &RunOptions,
+    out: Option<&Path>,
     write_ct: bool,
 ) -> anyhow::Result<AbsoluteResult> {
     let spinner = indicatif::ProgressBar::new_spinner()
         .with_message(format!("{}: CT, six channels, CT", cfg.name));
     spinner.enable_steady_tick(std::time::Duration::from_millis(200));
-    let a = run_absolute(cfg, seed, pipeline, Wire::Loopback, &CtParams::default())
+    let a = run_absolute(cfg, seed, opts, &CtParams::default())
         .with_context(|| format!("the absolute experiment on {}", cfg.name))?;
     spinner.finish_and_clear();
+    let Some(out) = out else { return Ok(a) };
     if write_ct {
         otodrill_imaging::io::write_volume(&out.join("ct-pre.nii.gz"), &a.pre)?;
         otodrill_imaging::io::write_volume(&out.join("ct-post.nii.gz"), &a.post)?;
     }
     otodrill_formats::markups::write_plan(&out.join("plan.mrk.json"), &a.plan)?;
+    for (k, t) in a.plan.iter().enumerate() {
+        if a.failed.iter().any(|(n, _)| n == &t.label) {
+            continue;
+        }
+        fig12(&a, k, &out.join(format!("fig12-{}", t.label)))
+            .with_context(|| format!("Fig. 12 of {}", t.label))?;
+    }
     Ok(a)
+}
+
+/// The lateral experiment of one system, with a progress bar.
+pub(super) fn lateral(
+    cfg: &SystemConfig,
+    seed: u64,
+    opts: &RunOptions,
+    holes: Option<usize>,
+    what: &str,
+) -> anyhow::Result<LateralResult> {
+    let bar = indicatif::ProgressBar::new(holes.unwrap_or(24) as u64)
+        .with_message(format!("{}: {what}", cfg.name));
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} holes")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let result = run_lateral(cfg, seed, opts, holes, |done, _| {
+        bar.set_position(done as u64)
+    })
+    .with_context(|| format!("the lateral experiment on {}", cfg.name))?;
+    bar.finish_and_clear();
+    Ok(result)
+}
+
+/// The paper's experiments on `systems` with `opts`: the lateral one on each, the absolute one
+/// on Vanderbilt (or on the only system). With `out`, the figures and the plan are written.
+pub(super) fn run_systems(
+    systems: &[SystemConfig],
+    args: &Args,
+    opts: &RunOptions,
+    out: Option<&Path>,
+) -> anyhow::Result<Vec<SystemRows>> {
+    let mut rows = Vec::new();
+    for cfg in systems {
+        let result = lateral(cfg, args.seed, opts, args.holes, "drilling")?;
+        let mut row = analyse(&cfg.name, result, out)?;
+        // The paper ran the absolute experiment on Vanderbilt; one system alone runs both.
+        if systems.len() == 1 || cfg.name == "vanderbilt" {
+            row.absolute = Some(absolute(cfg, args.seed, opts, out, args.write_ct)?);
+        }
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+/// `report.json`'s object (issue 6, item 3).
+pub(super) fn report_json(rows: &[SystemRows], seed: u64, pipeline: &str) -> Value {
+    let systems: serde_json::Map<String, Value> = rows
+        .iter()
+        .map(|r| (r.name.clone(), system_json(r)))
+        .collect();
+    let first = rows.first().map(system_json).unwrap_or(Value::Null);
+    let mut report = json!({"seed": seed, "pipeline": pipeline, "systems": systems, "system": first["system"], "lateral": first["lateral"]});
+    if !first["absolute"].is_null() {
+        report["absolute"] = first["absolute"].clone();
+    }
+    report
+}
+
+pub(super) fn write_json(path: &Path, v: &Value) -> anyhow::Result<()> {
+    fs::write(path, serde_json::to_string_pretty(v)? + "\n")
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+pub(super) fn label(p: Pipeline) -> &'static str {
+    match p {
+        Pipeline::Paper => "paper",
+        Pipeline::Improved => "improved",
+        Pipeline::Fusion(_) => "fusion components",
+    }
+}
+
+/// Fig. 7 of each system, in a folder of its own; the markdown that shows them.
+fn fusion_figures(systems: &[SystemConfig], seed: u64, out: &Path) -> anyhow::Result<String> {
+    let mut md = String::from("## Fusion during motion (Fig. 7)\n\n");
+    for cfg in systems {
+        let dir = out.join(format!("fig7-{}", cfg.name));
+        fs::create_dir_all(&dir)?;
+        let w = write_fusion_figure(cfg, seed, &dir)
+            .with_context(|| format!("Fig. 7 of {}", cfg.name))?;
+        let _ = writeln!(
+            md,
+            "| {} | lag (ms) | noise (mm RMS) |\n|---|---|---|",
+            title(&cfg.name)
+        );
+        for sig in &w.figure.signals {
+            let _ = writeln!(
+                md,
+                "| {} | {:.0} | {:.3} |",
+                sig.kind.label(),
+                sig.score.lag_ms,
+                sig.score.noise_rms_mm
+            );
+        }
+        let _ = writeln!(
+            md,
+            "\n![Fig. 7 {}](fig7-{}/{}.png)\n",
+            cfg.name, cfg.name, FILE_STEM
+        );
+    }
+    Ok(md)
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -280,55 +420,28 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         PipelineArg::Paper => Pipeline::Paper,
         PipelineArg::Improved => Pipeline::Improved,
     };
-    let label = match pipeline {
-        Pipeline::Paper => "paper",
-        Pipeline::Improved => "improved",
+    let opts = RunOptions {
+        wire: if args.realtime {
+            Wire::LoopbackRealtime
+        } else {
+            Wire::Loopback
+        },
+        ..RunOptions::new(pipeline)
     };
-    let mut rows = Vec::new();
-    for cfg in systems(&args.system)? {
-        let bar = indicatif::ProgressBar::new(args.holes.unwrap_or(24) as u64)
-            .with_message(format!("{}: drilling", cfg.name));
-        bar.set_style(
-            indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} holes")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-        );
-        let result = run_lateral(
-            &cfg,
-            args.seed,
-            pipeline,
-            args.holes,
-            Wire::Loopback,
-            |done, _| bar.set_position(done as u64),
-        )
-        .with_context(|| format!("the lateral experiment on {}", cfg.name))?;
-        bar.finish_and_clear();
-        let mut row = analyse(&cfg.name, result, &args.out)?;
-        // The paper ran the absolute experiment on the Vanderbilt system; one system alone runs both.
-        if args.system.is_some() || cfg.name == "vanderbilt" {
-            row.absolute = Some(absolute(
-                &cfg,
-                args.seed,
-                pipeline,
-                &args.out,
-                args.write_ct,
-            )?);
-        }
-        rows.push(row);
+    let systems = systems(&args.system)?;
+    let rows = run_systems(&systems, &args, &opts, Some(&args.out))?;
+    let report = report_json(&rows, args.seed, label(pipeline));
+    write_json(&args.out.join("report.json"), &report)?;
+    let mut md = markdown(&rows, args.seed, label(pipeline));
+    md.push_str(&fusion_figures(&systems, args.seed, &args.out)?);
+    if args.compare {
+        md.push_str(&super::demo_studies::compare(
+            &systems, &args, &opts, &rows,
+        )?);
     }
-    let systems: serde_json::Map<String, Value> = rows
-        .iter()
-        .map(|r| (r.name.clone(), system_json(r)))
-        .collect();
-    let first = rows.first().map(system_json).unwrap_or(Value::Null);
-    let mut report = json!({"seed": args.seed, "pipeline": label, "systems": systems, "system": first["system"], "lateral": first["lateral"]});
-    if !first["absolute"].is_null() {
-        report["absolute"] = first["absolute"].clone();
+    if args.budget {
+        md.push_str(&super::demo_studies::budget(&systems, &args, &opts, &rows)?);
     }
-    fs::write(
-        args.out.join("report.json"),
-        serde_json::to_string_pretty(&report)? + "\n",
-    )?;
-    let md = markdown(&rows, args.seed, label);
     fs::write(args.out.join("report.md"), &md)?;
     print!("{}", table(&rows));
     eprintln!("wrote {}", args.out.join("report.md").display());

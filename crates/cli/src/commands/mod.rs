@@ -2,12 +2,14 @@
 
 pub mod calibrate;
 pub mod demo;
+pub mod demo_studies;
 pub mod evaluate;
 pub mod fiducials;
 pub mod figure;
 pub mod jog;
 pub mod register;
 pub mod replay;
+pub mod run;
 pub mod sim;
 pub mod sim_robot;
 pub mod sim_run;

@@ -87,23 +87,111 @@ fn the_trackball_advances_only_while_its_button_is_held() {
     assert!(!d.take().held);
 }
 
+fn keyboard() -> KeyboardDecoder {
+    KeyboardDecoder::new(KeyboardConfig {
+        press_hold_us: 700_000,
+        repeat_hold_us: 100_000,
+        speed_mm_s: 0.5,
+        speed_step_mm_s: 0.25,
+        max_speed_mm_s: 1.0,
+    })
+}
+
 #[test]
-fn keys_hold_to_run_with_release_timeout() {
-    let mut k = KeyboardDecoder::new(0.05, 150_000);
-    k.feed(TimeUs(0), b"jj");
-    let i = k.take(TimeUs(10_000));
-    assert!(i.held && (i.advance_mm - 0.1).abs() < 1e-12);
-    k.feed(TimeUs(40_000), b"\x1b[A"); // arrow up: back
-    let i = k.take(TimeUs(50_000));
-    assert!((i.advance_mm + 0.05).abs() < 1e-12);
-    assert!(!k.take(TimeUs(200_000)).held, "no key for 160 ms: let go");
-    k.feed(TimeUs(300_000), b"j \x1b[");
-    assert!(!k.take(TimeUs(300_000)).held, "space releases at once");
-    k.feed(TimeUs(310_000), b"B");
+fn keys_hold_to_run_with_release_timeouts() {
+    let mut k = keyboard();
+    assert_eq!(k.input(TimeUs(0), 0.012), HmiInput::default(), "no key");
+    k.feed(TimeUs(0), b"j");
+    let i = k.input(TimeUs(10_000), 0.01);
+    assert!(i.held && (i.advance_mm - 0.005).abs() < 1e-12, "{i:?}");
+    assert!(k.input(TimeUs(700_000), 0.01).held, "a press holds 700 ms");
+    assert!(!k.input(TimeUs(700_001), 0.01).held);
+    k.feed(TimeUs(1_000_000), b"j");
+    k.feed(TimeUs(1_500_000), b"j"); // the first repeat, after the initial delay
+    assert!(k.input(TimeUs(1_600_000), 0.01).held);
     assert!(
-        k.take(TimeUs(310_000)).held,
+        !k.input(TimeUs(1_600_001), 0.01).held,
+        "a repeat holds 100 ms"
+    );
+    k.feed(TimeUs(2_000_000), b"\x1b[A"); // arrow up: back
+    let i = k.input(TimeUs(2_010_000), 0.01);
+    assert!((i.advance_mm + 0.005).abs() < 1e-12, "{i:?}");
+    k.feed(TimeUs(3_000_000), b"j \x1b[");
+    assert!(
+        !k.input(TimeUs(3_000_000), 0.01).held,
+        "space releases at once"
+    );
+    k.feed(TimeUs(3_010_000), b"B");
+    assert!(
+        k.input(TimeUs(3_010_000), 0.01).held,
         "an escape sequence split over two reads"
     );
+}
+
+#[test]
+fn a_change_of_direction_is_a_new_press() {
+    let mut k = keyboard();
+    k.feed(TimeUs(0), b"jj");
+    k.feed(TimeUs(50_000), b"k");
+    assert!(
+        k.input(TimeUs(600_000), 0.01).held,
+        "k pressed, not repeated"
+    );
+}
+
+#[test]
+fn plus_and_minus_set_the_speed_within_its_bounds() {
+    let mut k = keyboard();
+    k.feed(TimeUs(0), b"++++");
+    assert_eq!(k.speed_mm_s(), 1.0);
+    k.feed(TimeUs(0), b"------");
+    assert_eq!(k.speed_mm_s(), 0.25, "never stopped by the speed keys");
+    k.feed(TimeUs(0), b"=j");
+    let i = k.input(TimeUs(0), 0.1);
+    assert!((i.advance_mm - 0.05).abs() < 1e-12, "{i:?}");
+}
+
+#[test]
+fn quit_keys_are_never_swallowed() {
+    for bytes in [
+        &b"\x03"[..],
+        b"q",
+        b"\x04",
+        b"\x1b\x03",
+        b"\x1b[1;\x03",
+        b"\x1bq",
+    ] {
+        let mut k = keyboard();
+        k.feed(TimeUs(0), b"j");
+        k.feed(TimeUs(10_000), bytes);
+        assert!(k.wants_to_quit(), "{bytes:?}");
+        k.feed(TimeUs(20_000), b"j");
+        assert!(
+            !k.input(TimeUs(20_000), 0.01).held,
+            "quit latches: {bytes:?}"
+        );
+    }
+}
+
+#[test]
+fn other_escape_sequences_are_ignored() {
+    let mut k = keyboard();
+    k.feed(TimeUs(0), b"\x1b[1;5B\x1b[C\x1bOB");
+    let i = k.input(TimeUs(0), 0.01);
+    assert!(
+        i.held && i.advance_mm > 0.0,
+        "only the SS3 arrow moves: {i:?}"
+    );
+    assert!(!k.wants_to_quit());
+}
+
+#[test]
+fn a_dropped_events_report_lets_go() {
+    let mut d = EvdevDecoder::new(0.01);
+    d.feed(&event(EV_KEY, BTN_LEFT, 1));
+    d.feed(&event(EV_SYN, SYN_DROPPED, 0));
+    d.feed(&event(EV_REL, REL_Y, 4));
+    assert_eq!(d.take(), HmiInput::default());
 }
 
 #[test]

@@ -1,0 +1,802 @@
+//! `otodrill run --system FILE --plan FILE --registration FILE --calibration FILE...
+//! --robot URL --tracker URL`: the loop in real time against real devices (issue 5, item 8),
+//! recorded to MCAP, optionally streamed to 3D Slicer over OpenIGTLink. See docs/run.md.
+//!
+//! Setup, in order: the devices connect, the robot's first message arrives (the robot holds),
+//! the tracker is recorded still for `--static-s` (the fusion's R, and the drill's roll about
+//! its axis), then the loop runs from time zero until the procedure is done or faulted, or
+//! `--duration-s`, or the operator quits; the robot is then told to stop.
+
+use std::cell::Cell;
+use std::path::{Path, PathBuf};
+use std::rc::Rc;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use anyhow::{Context, bail};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+use otodrill_algorithms::kalman::Components;
+use otodrill_algorithms::trajectory::Channel;
+use otodrill_devices::{MarkerId, RobotCommand, TimeUs, Tracker, TrackerFrame};
+use otodrill_drivers::dtrack::{DtrackConfig, DtrackTracker};
+use otodrill_drivers::igtl::{IgtlServer, ServerConfig, ServerEvent};
+use otodrill_drivers::melfa::{MelfaConfig, MelfaDriver};
+use otodrill_drivers::ndi::{NdiConfig, NdiTracker, RomTool};
+use otodrill_drivers::rsi::{RsiConfig, RsiServer};
+use otodrill_drivers::url::DeviceUrl;
+use otodrill_formats::markups::{Trajectory, read_plan};
+use otodrill_formats::system::{
+    CorrectionMode, RobotKind, SystemConfig, ToolRole, TrackerId, TrackerKind,
+};
+use otodrill_geometry::Transform;
+use otodrill_geometry::frames::{Base, Img, Pat, Rob, Tcp, Tool};
+use otodrill_protocols::igtl::{Body, Message, PointRecord, Timestamp, TransformBody};
+use otodrill_protocols::rsi::CorrectionMode as RsiMode;
+use otodrill_runtime::cycle::{ControlLoop, Setup};
+use otodrill_runtime::hmi::{HmiInput, KeyboardConfig, Operator};
+use otodrill_runtime::link::{Link, Tap, WireFaults};
+use otodrill_runtime::procedure::{Event, Procedure, QualityGates};
+use otodrill_runtime::realtime::{Realtime, RealtimeRobot, Spindle};
+use otodrill_runtime::record::Recorder;
+use otodrill_runtime::terminal::TerminalOperator;
+use otodrill_runtime::virtual_time::{
+    RunSummary, fusion_from_static, loop_config, run as run_loop, steady_operator,
+};
+use otodrill_world::seam::SharedWorld;
+use serde_json::{Value, json};
+
+use super::track::plus_name;
+use crate::output;
+
+/// The quality gates the procedure must pass before drilling (those of the experiments).
+const GATES: QualityGates = QualityGates {
+    max_fre_mm: 1.0,
+    max_predicted_tre_mm: 1.0,
+    max_calibration_rms_mm: 1.0,
+    max_hand_eye_residual_mm: 2.0,
+};
+
+/// How often the plan is sent again to OpenIGTLink clients, µs.
+const PLAN_PERIOD_US: i64 = 1_000_000;
+
+#[derive(clap::Args)]
+#[command(after_help = "\
+--registration: the JSON `otodrill register --fixed IMAGE_POINTS --moving PATIENT_POINTS \
+--target PATIENT_TARGETS` prints (its matrix is img_T_pat; the gates need fre_rms_mm and \
+predicted_tre_rms_mm). --calibration: the JSON of `otodrill calibrate two-bit` or `detent` \
+(tool_T_tcp) and of `otodrill calibrate hand-eye --base-marker ...` (rob_T_base), as two \
+--calibration files, or one file holding one object with both outputs' keys or an array of \
+the two outputs. Registration and calibration are not run by this command: each missing file is \
+an error that names the command producing it.
+
+--operator script:SPEED_MM_S holds the hold-to-run control from the start at that speed; \
+--operator keyboard reads the terminal (j/down advance, k/up back, held keys repeat; +/- speed; \
+q, Ctrl-C or Ctrl-D stop the robot and end the run).")]
+pub struct Args {
+    /// A system file, or `hannover` / `vanderbilt`.
+    #[arg(long)]
+    system: String,
+    /// The plan: a 3D Slicer markups file (.mrk.json), one Line per trajectory (point 0 the
+    /// entry, point 1 the target, in image coordinates).
+    #[arg(long)]
+    plan: PathBuf,
+    /// The trajectory to drill, by its label (default: the first).
+    #[arg(long)]
+    trajectory: Option<String>,
+    /// The output of `otodrill register`.
+    #[arg(long)]
+    registration: Option<PathBuf>,
+    /// The output of `otodrill calibrate ...` (repeatable; see below).
+    #[arg(long)]
+    calibration: Vec<PathBuf>,
+    /// The robot: kuka-rsi://LISTEN_ADDR:PORT (we are the RSI server) or melfa://ROBOT:PORT.
+    #[arg(long)]
+    robot: String,
+    /// The tracker: dtrack://LISTEN_ADDR:PORT, ndi-tcp://HOST:PORT or
+    /// ndi-serial:///dev/ttyUSB0?baud=115200.
+    #[arg(long)]
+    tracker: String,
+    /// script:SPEED_MM_S or keyboard.
+    #[arg(long, default_value = "keyboard")]
+    operator: String,
+    /// Stop after this many seconds of the loop (default: until done, faulted or quit).
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// The loop's MCAP recording (default: OUT/run.mcap).
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// The folder of the default recording.
+    #[arg(long, default_value = ".")]
+    out: PathBuf,
+    /// Stream the poses and the plan over OpenIGTLink on this port (0: a free one).
+    #[arg(long)]
+    igtl_port: Option<u16>,
+    /// The OpenIGTLink server's address.
+    #[arg(long, default_value = "127.0.0.1")]
+    igtl_host: String,
+    /// Wait this long for the robot's first message, s.
+    #[arg(long, default_value_t = 30.0)]
+    connect_timeout_s: f64,
+    /// The static recording before the loop (the robot holding), s.
+    #[arg(long, default_value_t = 2.0)]
+    static_s: f64,
+    /// Time from switching the spindle on to its set speed, s (no speed is measured).
+    #[arg(long, default_value_t = 2.0)]
+    spin_up_s: f64,
+    /// The fusion: `paper` (sec. 5.3) or `improved` (every improvement).
+    #[arg(long, default_value = "improved")]
+    filter: String,
+}
+
+/// A number of seconds from the command line as a duration.
+fn seconds(what: &str, s: f64) -> anyhow::Result<Duration> {
+    anyhow::ensure!(
+        s.is_finite() && s >= 0.0,
+        "--{what} must be a number of seconds >= 0, got {s}"
+    );
+    Ok(Duration::from_secs_f64(s))
+}
+
+/// The operator's source, before the devices connect.
+enum OperatorSpec {
+    Script(f64),
+    Keyboard,
+}
+
+fn parse_operator(s: &str) -> anyhow::Result<OperatorSpec> {
+    if s == "keyboard" {
+        return Ok(OperatorSpec::Keyboard);
+    }
+    let speed = s
+        .strip_prefix("script:")
+        .and_then(|v| v.parse::<f64>().ok())
+        .filter(|v| v.is_finite() && *v >= 0.0);
+    match speed {
+        Some(v) => Ok(OperatorSpec::Script(v)),
+        None => bail!("--operator {s:?}: expected script:SPEED_MM_S (a speed >= 0) or keyboard"),
+    }
+}
+
+/// The trajectory called `name`, or the plan's first.
+fn pick_trajectory(plan: &Path, name: Option<&str>) -> anyhow::Result<Trajectory> {
+    let all = read_plan(plan).with_context(|| format!("reading the plan {}", plan.display()))?;
+    let found = match name {
+        Some(n) => all.iter().find(|t| t.label == n),
+        None => all.first(),
+    };
+    let labels: Vec<&str> = all.iter().map(|t| t.label.as_str()).collect();
+    found.cloned().with_context(|| match name {
+        Some(n) => format!(
+            "{} has no trajectory {n:?} (it has {labels:?})",
+            plan.display()
+        ),
+        None => format!("{} has no trajectory", plan.display()),
+    })
+}
+
+fn read_json(path: &Path) -> anyhow::Result<Value> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{}: not JSON", path.display()))
+}
+
+fn number(v: &Value, key: &str, path: &Path) -> anyhow::Result<f64> {
+    v.get(key)
+        .and_then(Value::as_f64)
+        .with_context(|| format!("{}: no number {key:?}", path.display()))
+}
+
+fn matrix<A: otodrill_geometry::Frame, B: otodrill_geometry::Frame>(
+    v: &Value,
+    key: &str,
+    path: &Path,
+) -> anyhow::Result<Transform<A, B>> {
+    let rows: [[f64; 4]; 4] = serde_json::from_value(v[key].clone())
+        .with_context(|| format!("{}: {key:?} is not a 4x4 matrix", path.display()))?;
+    Transform::from_rows(&rows).with_context(|| format!("{}: {key:?}", path.display()))
+}
+
+/// What the registration established.
+struct Registration {
+    pat_t_img: Transform<Pat, Img>,
+    fre_mm: f64,
+    predicted_tre_mm: f64,
+}
+
+fn read_registration(path: Option<&Path>) -> anyhow::Result<Registration> {
+    let Some(path) = path else {
+        bail!(
+            "no --registration: run `otodrill register --fixed IMAGE_POINTS --moving \
+             PATIENT_POINTS --target PATIENT_TARGETS` and pass its output"
+        );
+    };
+    let v = read_json(path)?;
+    let img_t_pat: Transform<Img, Pat> = matrix(&v, "matrix", path)?;
+    let tre: Vec<f64> = serde_json::from_value(v["predicted_tre_rms_mm"].clone())
+        .with_context(|| format!("{}: predicted_tre_rms_mm", path.display()))?;
+    let Some(predicted_tre_mm) = tre.iter().copied().reduce(f64::max) else {
+        bail!(
+            "{}: no predicted TRE: run `otodrill register` with --target (the plan's targets \
+             in the patient frame)",
+            path.display()
+        );
+    };
+    Ok(Registration {
+        pat_t_img: img_t_pat.inverse(),
+        fre_mm: number(&v, "fre_rms_mm", path)?,
+        predicted_tre_mm,
+    })
+}
+
+/// What the calibrations established.
+struct Calibration {
+    tool_t_tcp: Transform<Tool, Tcp>,
+    tool_rms_mm: f64,
+    rob_t_base: Transform<Rob, Base>,
+    hand_eye_residual_mm: f64,
+}
+
+/// The calibration outputs in `v`: one object, or an array of them.
+fn calibration_objects(v: Value) -> Vec<Value> {
+    match v {
+        Value::Array(a) => a,
+        other => vec![other],
+    }
+}
+
+/// The drill's calibration in `v`, if it has one: `tool_T_tcp` with its residual (two-bit:
+/// the length check, as the experiments gate it; detent: the tip pivot's RMS).
+fn drill_calibration(
+    v: &Value,
+    path: &Path,
+) -> anyhow::Result<Option<(Transform<Tool, Tcp>, f64)>> {
+    if v.get("tool_T_tcp").is_none() {
+        return Ok(None);
+    }
+    let rms = match (v.get("length_check_mm"), v.get("tip_rms_mm")) {
+        (Some(_), _) => number(v, "length_check_mm", path)?.abs(),
+        (None, Some(_)) => number(v, "tip_rms_mm", path)?,
+        (None, None) => bail!(
+            "{}: tool_T_tcp without length_check_mm (two-bit) or tip_rms_mm (detent)",
+            path.display()
+        ),
+    };
+    Ok(Some((matrix(v, "tool_T_tcp", path)?, rms)))
+}
+
+/// The base marker's calibration in `v`, if it has one.
+fn base_calibration(v: &Value, path: &Path) -> anyhow::Result<Option<(Transform<Rob, Base>, f64)>> {
+    if v.get("rob_T_base").is_none() {
+        return Ok(None);
+    }
+    Ok(Some((
+        matrix(v, "rob_T_base", path)?,
+        number(v, "translation_residual_mm", path)?,
+    )))
+}
+
+/// Sets `slot` once; a second value is an error.
+fn once<T>(slot: &mut Option<T>, value: Option<T>, what: &str) -> anyhow::Result<()> {
+    match (slot.is_some(), value) {
+        (true, Some(_)) => bail!("two --calibration outputs give {what}"),
+        (false, Some(v)) => *slot = Some(v),
+        (_, None) => {}
+    }
+    Ok(())
+}
+
+fn read_calibration(paths: &[PathBuf]) -> anyhow::Result<Calibration> {
+    let (mut drill, mut base) = (None, None);
+    for path in paths {
+        for v in calibration_objects(read_json(path)?) {
+            once(&mut drill, drill_calibration(&v, path)?, "tool_T_tcp")?;
+            once(&mut base, base_calibration(&v, path)?, "rob_T_base")?;
+        }
+    }
+    let Some((tool_t_tcp, tool_rms_mm)) = drill else {
+        bail!(
+            "no tool_T_tcp: run `otodrill calibrate two-bit` (or `detent`) and pass its output \
+             with --calibration"
+        );
+    };
+    let Some((rob_t_base, hand_eye_residual_mm)) = base else {
+        bail!(
+            "no rob_T_base: run `otodrill calibrate hand-eye --base-marker ...` and pass its \
+             output with --calibration"
+        );
+    };
+    Ok(Calibration {
+        tool_t_tcp,
+        tool_rms_mm,
+        rob_t_base,
+        hand_eye_residual_mm,
+    })
+}
+
+/// The tracker's names of the drill's, the robot base's and the patient's markers.
+fn role_markers(cfg: &SystemConfig) -> anyhow::Result<[MarkerId; 3]> {
+    let find = |role: ToolRole, what: &str| {
+        cfg.tools
+            .iter()
+            .find(|t| t.role == role)
+            .map(|t| MarkerId(t.name.clone()))
+            .with_context(|| format!("the system file has no [[tools]] with role = \"{what}\""))
+    };
+    Ok([
+        find(ToolRole::Tool, "tool")?,
+        find(ToolRole::RobotBase, "robot-base")?,
+        find(ToolRole::Patient, "patient")?,
+    ])
+}
+
+/// The robot driver for `url`, which must be the system's kind of robot.
+fn connect_robot(url: &str, cfg: &SystemConfig) -> anyhow::Result<Box<dyn RealtimeRobot>> {
+    let link_us = (cfg.robot.link_cycle_ms.unwrap_or(cfg.robot.cycle_ms) * 1e3).round() as i64;
+    match (DeviceUrl::parse(url)?, cfg.robot.kind) {
+        (DeviceUrl::KukaRsi { listen }, RobotKind::KukaRsi) => {
+            let mode = match cfg.robot.correction_mode {
+                Some(CorrectionMode::Absolute) => RsiMode::Absolute,
+                _ => RsiMode::Relative,
+            };
+            let config = RsiConfig {
+                cycle_us: link_us,
+                mode,
+                ..RsiConfig::default()
+            };
+            let server = RsiServer::bind(listen.as_str(), config)
+                .map_err(|e| anyhow::anyhow!("RSI server on {listen}: {e}"))?;
+            Ok(Box::new(server))
+        }
+        (DeviceUrl::Melfa { robot }, RobotKind::MelfaMxt) => {
+            let bind = if robot.starts_with("127.") || robot.starts_with("localhost") {
+                "127.0.0.1:0"
+            } else {
+                "0.0.0.0:0"
+            };
+            let config = MelfaConfig {
+                link_cycle_us: link_us,
+                ..MelfaConfig::default()
+            };
+            let driver = MelfaDriver::connect(bind, robot.as_str(), config)
+                .map_err(|e| anyhow::anyhow!("MELFA at {robot}: {e}"))?;
+            Ok(Box::new(driver))
+        }
+        (u, kind) => bail!("--robot {u}: the system's robot is {kind:?}"),
+    }
+}
+
+/// The folder that a system file's relative paths (NDI ROM files) are relative to.
+fn system_dir(system: &str) -> PathBuf {
+    match SystemConfig::from_embedded(system) {
+        Some(_) => PathBuf::from("."),
+        None => Path::new(system)
+            .parent()
+            .map_or_else(|| PathBuf::from("."), Path::to_path_buf),
+    }
+}
+
+/// The tracker driver for `url`, naming the bodies by the system file's tools.
+fn connect_tracker(url: &str, cfg: &SystemConfig, dir: &Path) -> anyhow::Result<Box<dyn Tracker>> {
+    let rate_hz = cfg.tracker.rate_hz;
+    let latency_us = (cfg.tracker.latency_ms * 1e3).round() as i64;
+    let ids = || {
+        cfg.tools.iter().filter_map(|t| match t.tracker_id {
+            TrackerId::Number(n) => Some((n, t.name.clone())),
+            TrackerId::Name(_) => None,
+        })
+    };
+    match (DeviceUrl::parse(url)?, cfg.tracker.kind) {
+        (DeviceUrl::Dtrack { listen }, TrackerKind::Dtrack) => {
+            let config = DtrackConfig {
+                rate_hz,
+                latency_us,
+                names: ids().collect(),
+            };
+            let rx = DtrackTracker::bind(listen.as_str(), config)
+                .map_err(|e| anyhow::anyhow!("DTrack receiver on {listen}: {e}"))?;
+            Ok(Box::new(rx))
+        }
+        (u @ (DeviceUrl::NdiTcp { .. } | DeviceUrl::NdiSerial { .. }), TrackerKind::Ndi) => {
+            let roms = cfg
+                .tools
+                .iter()
+                .filter_map(|t| match &t.tracker_id {
+                    TrackerId::Name(rom) => Some(RomTool {
+                        path: dir.join(rom),
+                        name: Some(t.name.clone()),
+                    }),
+                    TrackerId::Number(_) => None,
+                })
+                .collect();
+            let names = ids()
+                .map(|(h, n)| u8::try_from(h).map(|h| (h, n)))
+                .collect::<Result<_, _>>()
+                .context("an NDI port handle must be below 256")?;
+            let config = NdiConfig {
+                rate_hz,
+                latency_us,
+                roms,
+                names,
+                ..NdiConfig::default()
+            };
+            let host = NdiTracker::connect(&u, config).with_context(|| format!("{u}"))?;
+            Ok(Box::new(host))
+        }
+        (u, kind) => bail!("--tracker {u}: the system's tracker is {kind:?}"),
+    }
+}
+
+/// The TCP's orientation along the channel that keeps the drill's roll as it is now: from
+/// the newest static frame that sees the drill and the patient, the TCP's x axis in image
+/// coordinates (as the experiments choose it).
+fn facing(
+    frames: &[TrackerFrame],
+    markers: &[MarkerId; 3],
+    reg: &Registration,
+    cal: &Calibration,
+    channel: &Channel,
+) -> anyhow::Result<UnitQuaternion<f64>> {
+    let img_t_tcp = frames
+        .iter()
+        .rev()
+        .find_map(|f| {
+            let tool = marker_pose(f, &markers[0])?;
+            let pat = marker_pose(f, &markers[2])?;
+            Some(
+                reg.pat_t_img.inverse().isometry()
+                    * pat.inverse()
+                    * tool
+                    * cal.tool_t_tcp.isometry(),
+            )
+        })
+        .context("no frame of the static recording saw the drill and the patient together")?;
+    let roll_hint = img_t_tcp.rotation * Vector3::x();
+    Ok(channel.facing_rotation(&Vector3::x(), &roll_hint))
+}
+
+/// The valid pose of `id` in `frame`, `cam_T_marker`.
+fn marker_pose(frame: &TrackerFrame, id: &MarkerId) -> Option<Isometry3<f64>> {
+    frame
+        .markers
+        .iter()
+        .find(|m| &m.id == id)
+        .and_then(|m| m.pose.value())
+        .map(|p| *p.isometry())
+}
+
+/// The procedure past its gates, from the files' numbers.
+fn procedure(reg: &Registration, cal: &Calibration) -> anyhow::Result<Procedure> {
+    let mut p = Procedure::new(GATES);
+    p.handle(
+        TimeUs(0),
+        Event::Registration {
+            fre_mm: reg.fre_mm,
+            predicted_tre_mm: reg.predicted_tre_mm,
+        },
+    )
+    .context("the registration does not pass its gate")?;
+    p.handle(
+        TimeUs(0),
+        Event::Calibration {
+            rms_mm: cal.tool_rms_mm,
+            hand_eye_residual_mm: cal.hand_eye_residual_mm,
+        },
+    )
+    .context("the calibration does not pass its gate")?;
+    Ok(p)
+}
+
+/// The loop's poses and the plan over OpenIGTLink (TRANSFORM and POINT messages).
+struct Stream {
+    server: IgtlServer,
+    /// Unix time of the loop's time zero, s.
+    unix_zero_s: f64,
+    markers: [MarkerId; 3],
+    /// `<Tool>ToTracker` for each of the three markers.
+    devices: [String; 3],
+    tool_t_tcp: Isometry3<f64>,
+    /// `ras_T_pat`: the patient's marker into the image's RAS coordinates (Slicer's).
+    ras_t_pat: Isometry3<f64>,
+    plan: Message,
+    next_plan: TimeUs,
+}
+
+/// LPS to RAS (and back): a half turn about z.
+fn ras_t_lps() -> Isometry3<f64> {
+    Isometry3::rotation(Vector3::z() * std::f64::consts::PI)
+}
+
+/// The plan's entry and target as Slicer points (RAS), group = the trajectory's label.
+fn plan_message(t: &Trajectory) -> Message {
+    let ras = ras_t_lps();
+    let point = |name: &str, p: &Point3<f64>| {
+        let r = ras * p;
+        PointRecord {
+            name: name.into(),
+            group: t.label.clone(),
+            rgba: [255, 200, 0, 255],
+            position_mm: [r.x, r.y, r.z],
+            diameter_mm: 2.0,
+            owner: String::new(),
+        }
+    };
+    Message::new(
+        "Plan",
+        Timestamp::from_secs_f64(0.0),
+        Body::Point(vec![
+            point("entry", &t.entry_lps_mm),
+            point("target", &t.target_lps_mm),
+        ]),
+    )
+}
+
+impl Stream {
+    fn bind(
+        listen: &str,
+        markers: &[MarkerId; 3],
+        reg: &Registration,
+        cal: &Calibration,
+        t: &Trajectory,
+    ) -> anyhow::Result<Self> {
+        let server = IgtlServer::bind(listen, ServerConfig::default())
+            .map_err(|e| anyhow::anyhow!("OpenIGTLink server: {e}"))?;
+        let addr = server.local_addr()?;
+        eprintln!("run: OpenIGTLink on {addr}");
+        Ok(Self {
+            server,
+            unix_zero_s: 0.0,
+            devices: markers
+                .clone()
+                .map(|m| format!("{}ToTracker", plus_name(&m.0))),
+            markers: markers.clone(),
+            tool_t_tcp: *cal.tool_t_tcp.isometry(),
+            ras_t_pat: ras_t_lps() * reg.pat_t_img.inverse().isometry(),
+            plan: plan_message(t),
+            next_plan: TimeUs(i64::MIN),
+        })
+    }
+
+    /// The loop's time zero is now.
+    fn begin(&mut self) {
+        self.unix_zero_s = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .map_or(0.0, |d| d.as_secs_f64());
+    }
+
+    fn send(&mut self, device: &str, t: TimeUs, pose: &Isometry3<f64>) {
+        let ts = Timestamp::from_secs_f64(self.unix_zero_s + t.as_secs_f64());
+        let m = Message::new(
+            device,
+            ts,
+            Body::Transform(TransformBody::from_isometry(pose)),
+        );
+        let _ = self.server.broadcast(&m);
+    }
+
+    /// Accepts clients, sends the plan to new ones (and every second), and streams a frame:
+    /// the three markers, `TcpToTracker` and `TcpToRAS` (the drill tip on the image).
+    fn cycle(&mut self, t: TimeUs, frame: Option<&TrackerFrame>) {
+        let joined = self
+            .server
+            .poll()
+            .iter()
+            .any(|e| matches!(e, ServerEvent::Connected(_)));
+        if joined || t >= self.next_plan {
+            let _ = self.server.broadcast(&self.plan);
+            self.next_plan = TimeUs(t.0 + PLAN_PERIOD_US);
+        }
+        let Some(f) = frame else { return };
+        let poses: [Option<Isometry3<f64>>; 3] =
+            std::array::from_fn(|k| marker_pose(f, &self.markers[k]));
+        for (k, p) in poses.iter().enumerate() {
+            if let Some(p) = p {
+                let device = self.devices[k].clone();
+                self.send(&device, f.measured_at, p);
+            }
+        }
+        if let Some(tool) = poses[0] {
+            let cam_t_tcp = tool * self.tool_t_tcp;
+            self.send("TcpToTracker", f.measured_at, &cam_t_tcp);
+            if let Some(pat) = poses[2] {
+                let ras_t_tcp = self.ras_t_pat * pat.inverse() * cam_t_tcp;
+                self.send("TcpToRAS", f.measured_at, &ras_t_tcp);
+            }
+        }
+    }
+}
+
+/// The real-time link as the loop drives it, with the stream and the operator's quit.
+struct Session {
+    link: Realtime,
+    stream: Option<Stream>,
+    quit: Rc<Cell<bool>>,
+    stopped: bool,
+}
+
+impl Link for Session {
+    fn world(&self) -> Option<&SharedWorld> {
+        None
+    }
+
+    /// After the operator quits, the robot is stopped and its state no longer reaches the
+    /// loop, which then holds (robot-link) and ends the run.
+    fn exchange(&mut self, t: TimeUs, faults: WireFaults) -> Tap {
+        let mut tap = self.link.exchange(t, faults);
+        if self.quit.get() {
+            if !self.stopped {
+                self.link.finish();
+                self.stopped = true;
+            }
+            tap.robot = None;
+        }
+        if let Some(s) = &mut self.stream {
+            s.cycle(t, tap.frame.as_ref());
+        }
+        tap
+    }
+
+    fn send(&mut self, t: TimeUs, command: &RobotCommand, spindle_on: bool) {
+        self.link.send(t, command, spindle_on);
+    }
+
+    fn spindle_at_speed(&mut self) -> bool {
+        self.link.spindle_at_speed()
+    }
+}
+
+/// The terminal's keyboard, whose quit ends the session.
+struct Keyboard {
+    term: TerminalOperator,
+    quit: Rc<Cell<bool>>,
+}
+
+impl Operator for Keyboard {
+    fn input(&mut self, now: TimeUs, dt_s: f64) -> HmiInput {
+        let input = self.term.input(now, dt_s);
+        if self.term.wants_to_quit() {
+            self.quit.set(true);
+        }
+        input
+    }
+}
+
+fn operator(spec: &OperatorSpec, quit: &Rc<Cell<bool>>) -> anyhow::Result<Box<dyn Operator>> {
+    Ok(match spec {
+        OperatorSpec::Script(v) => Box::new(steady_operator(TimeUs(0), *v)),
+        OperatorSpec::Keyboard => Box::new(Keyboard {
+            term: TerminalOperator::stdin(KeyboardConfig::default())
+                .context("--operator keyboard needs a terminal on standard input")?,
+            quit: quit.clone(),
+        }),
+    })
+}
+
+fn fusion_components(filter: &str) -> anyhow::Result<Components> {
+    match filter {
+        "paper" => Ok(Components::PAPER),
+        "improved" => Ok(Components::ALL),
+        other => bail!("--filter {other:?}: expected paper or improved"),
+    }
+}
+
+/// The run's JSON summary.
+fn summary(s: &RunSummary, lp: &ControlLoop, session: &Session, recording: &Path) -> Value {
+    let transitions: Vec<Value> = lp
+        .procedure()
+        .log()
+        .iter()
+        .map(|t| {
+            json!({
+                "at_s": t.at.as_secs_f64(),
+                "from": t.from.name(),
+                "to": t.to.name(),
+                "reason": t.reason,
+            })
+        })
+        .collect();
+    json!({
+        "final_state": s.final_state.name(),
+        "stopped_by": s.stopped_by,
+        "stop_time_s": s.stop_time.map(TimeUs::as_secs_f64),
+        "cycles": s.cycles,
+        "recording": recording.display().to_string(),
+        "record_error": s.record_error,
+        "operator_quit": session.quit.get(),
+        "transitions": transitions,
+        "link": session.link.stats(),
+        "last_device_error": session.link.last_error(),
+        "igtl_messages_sent": session.stream.as_ref().map(|s| s.server.sent()),
+    })
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let cfg = SystemConfig::load(&a.system)?;
+    let trajectory = pick_trajectory(&a.plan, a.trajectory.as_deref())?;
+    let channel = Channel::new(trajectory.entry_lps_mm, trajectory.target_lps_mm)
+        .map_err(|e| anyhow::anyhow!("trajectory {:?}: {e}", trajectory.label))?;
+    let reg = read_registration(a.registration.as_deref())?;
+    let cal = read_calibration(&a.calibration)?;
+    let procedure = procedure(&reg, &cal)?;
+    let markers = role_markers(&cfg)?;
+    let spec = parse_operator(&a.operator)?;
+    let components = fusion_components(&a.filter)?;
+    let until = match a.duration_s {
+        Some(d) => TimeUs(seconds("duration-s", d)?.as_micros() as i64),
+        None => TimeUs(i64::MAX / 2),
+    };
+    let recording = match &a.record {
+        Some(p) => p.clone(),
+        None => {
+            std::fs::create_dir_all(&a.out)
+                .with_context(|| format!("creating {}", a.out.display()))?;
+            a.out.join("run.mcap")
+        }
+    };
+    let spindle = Spindle::new(seconds("spin-up-s", a.spin_up_s)?.as_micros() as i64);
+    let robot = connect_robot(&a.robot, &cfg)?;
+    let tracker = connect_tracker(&a.tracker, &cfg, &system_dir(&a.system))?;
+    let stream = match a.igtl_port {
+        Some(port) => Some(Stream::bind(
+            &format!("{}:{port}", a.igtl_host),
+            &markers,
+            &reg,
+            &cal,
+            &trajectory,
+        )?),
+        None => None,
+    };
+    let mut link = Realtime::new(robot, tracker, spindle);
+    link.handshake(seconds("connect-timeout-s", a.connect_timeout_s)?)
+        .with_context(|| format!("waiting for the robot at {}", a.robot))?;
+    let frames = link.record_static(seconds("static-s", a.static_s)?);
+    let fusion = fusion_from_static(&frames, &markers, &cal.tool_t_tcp, &cfg).with_context(|| {
+        format!(
+            "the tracker saw the drill ({}) and the robot base ({}) together in fewer than two of \
+             {} frames of the static recording",
+            markers[0].0,
+            markers[1].0,
+            frames.len()
+        )
+    })?;
+    let setup = Setup {
+        tool_t_tcp: cal.tool_t_tcp,
+        rob_t_base: cal.rob_t_base,
+        pat_t_img: reg.pat_t_img,
+        markers: markers.clone(),
+        channel,
+        img_r_tcp: facing(&frames, &markers, &reg, &cal, &channel)?,
+    };
+    let config = loop_config(&cfg, fusion.with(components));
+    let mut lp = ControlLoop::new(config, setup, procedure)?;
+    let mut recorder = Recorder::create(&recording, lp.config(), lp.setup(), lp.procedure())?;
+    let quit = Rc::new(Cell::new(false));
+    let mut op = operator(&spec, &quit)?;
+    let mut session = Session {
+        link,
+        stream,
+        quit,
+        stopped: false,
+    };
+    session.link.begin();
+    if let Some(s) = &mut session.stream {
+        s.begin();
+    }
+    let line = (trajectory.entry_lps_mm, trajectory.target_lps_mm);
+    let s = run_loop(
+        &mut session,
+        &mut lp,
+        op.as_mut(),
+        line,
+        until,
+        Some(&mut recorder),
+        |_, _| WireFaults::default(),
+    );
+    drop(op);
+    session.link.finish();
+    let finished = recorder.finish();
+    output::print(&summary(&s, &lp, &session, &recording))?;
+    finished.context("finishing the recording")?;
+    if let Some(e) = &s.record_error {
+        bail!("the recording stopped early: {e}");
+    }
+    Ok(())
+}

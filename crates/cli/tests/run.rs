@@ -1,0 +1,348 @@
+//! `otodrill run` in real time against the device simulators as separate processes
+//! (`otodrill sim world`: the KUKA RSI and DTrack simulators on one simulated world), on
+//! loopback: the loop starts, the robot and the tracker deliver, the robot is commanded, the
+//! recording replays bit for bit, OpenIGTLink streams, and a killed simulator stops the run.
+//!
+//! The registration and calibration files are made honestly but not by measurement: the test
+//! builds the same world as the simulator (`World::from_system`, system and seed alike) and
+//! reads its truth. The image space is the patient marker's frame moved by a fixed transform
+//! (as a CT's origin lies anywhere); `otodrill register` computes the registration from five
+//! fiducials given in both frames, with a predicted TRE at the plan's target. The calibration
+//! JSON holds the world's true `tool_T_tcp` and `rob_T_base` with zero residuals, in the
+//! shapes `calibrate two-bit` and `calibrate hand-eye` print. The plan's standoff lies 1 mm
+//! ahead of the drill's true tip along its axis, so the loop has a short move to align.
+
+mod common;
+use common::*;
+
+use std::io::Read;
+use std::net::{TcpListener, UdpSocket};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use otodrill_devices::MarkerId;
+use otodrill_drivers::igtl::IgtlClient;
+use otodrill_formats::markups::{Trajectory, write_plan};
+use otodrill_formats::system::SystemConfig;
+use otodrill_geometry::Transform;
+use otodrill_geometry::frames::{Base, Rob, Tcp, Tool};
+use otodrill_protocols::igtl::{Body, DecoderConfig};
+use otodrill_world::world::World;
+use serde_json::{Value, json};
+
+fn free_udp_port() -> u16 {
+    let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+    s.local_addr().unwrap().port()
+}
+
+fn free_tcp_port() -> u16 {
+    let s = TcpListener::bind("127.0.0.1:0").unwrap();
+    s.local_addr().unwrap().port()
+}
+
+fn spawn(args: &[String]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_otodrill"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn otodrill")
+}
+
+/// Waits for `child` and returns its stdout as JSON, failing with its stderr.
+fn summary_of(child: Child) -> Value {
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "otodrill run failed: {stderr}");
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("stdout is not JSON ({e}): {stderr}"))
+}
+
+fn rows(iso: &Isometry3<f64>) -> Value {
+    json!(Transform::<Rob, Base>::from_isometry(*iso).to_rows())
+}
+
+fn points_json(ps: &[Point3<f64>]) -> String {
+    json!(ps.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>()).to_string()
+}
+
+/// The plan, registration and calibration files for the simulated Hannover world, seed 1.
+struct Files {
+    _dir: tempfile::TempDir,
+    dir: PathBuf,
+    plan: PathBuf,
+    registration: PathBuf,
+    calibration: PathBuf,
+}
+
+fn files() -> Files {
+    let cfg = SystemConfig::load("hannover").unwrap();
+    let world = World::from_system(&cfg, 1).unwrap();
+    let cam_t_pat = world.truth(&MarkerId("patient".into())).unwrap();
+    let img_t_pat = Isometry3::from_parts(
+        Translation3::new(40.0, -25.0, 60.0),
+        UnitQuaternion::from_euler_angles(0.1, -0.2, 0.3),
+    );
+    let img_t_tcp = img_t_pat * cam_t_pat.inverse() * world.true_tcp();
+    let axis = img_t_tcp.rotation * Vector3::z();
+    let tip = Point3::from(img_t_tcp.translation.vector);
+    let entry = tip + axis * 6.0;
+    let target = entry + axis * 20.0;
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path().to_path_buf();
+    let plan = dir.join("plan.mrk.json");
+    let line = |label: &str, e: Point3<f64>| Trajectory {
+        label: label.into(),
+        entry_lps_mm: e,
+        target_lps_mm: e + axis * 20.0,
+    };
+    write_plan(
+        &plan,
+        &[line("T0", entry + Vector3::x() * 30.0), line("T1", entry)],
+    )
+    .unwrap();
+    let fiducials: Vec<Point3<f64>> = [
+        [0.0, 0.0, 0.0],
+        [60.0, 5.0, 10.0],
+        [55.0, 70.0, -5.0],
+        [-5.0, 65.0, 20.0],
+        [30.0, 35.0, -40.0],
+    ]
+    .iter()
+    .map(|p| tip + Vector3::from(*p))
+    .collect();
+    let in_pat = |ps: &[Point3<f64>]| -> Vec<Point3<f64>> {
+        ps.iter().map(|p| img_t_pat.inverse() * p).collect()
+    };
+    let fixed = write(&dir, "fixed.json", &points_json(&fiducials));
+    let moving = write(&dir, "moving.json", &points_json(&in_pat(&fiducials)));
+    let targets = write(&dir, "targets.json", &points_json(&in_pat(&[target])));
+    let reg = ok_json(&[
+        "register",
+        "--fixed",
+        s(&fixed),
+        "--moving",
+        s(&moving),
+        "--target",
+        s(&targets),
+        "--fle-mm",
+        "0.2",
+    ]);
+    let registration = write(&dir, "registration.json", &reg.to_string());
+    let scene = world.scene();
+    let cal = json!([
+        {
+            "tool_T_tcp": json!(Transform::<Tool, Tcp>::from_isometry(scene.tool_t_tcp).to_rows()),
+            "length_check_mm": 0.0,
+        },
+        { "rob_T_base": rows(&scene.rob_t_base), "translation_residual_mm": 0.0 },
+    ]);
+    let calibration = write(&dir, "calibration.json", &cal.to_string());
+    Files {
+        _dir: d,
+        dir,
+        plan,
+        registration,
+        calibration,
+    }
+}
+
+/// The ports of one session: the RSI server's, the DTrack receiver's, OpenIGTLink's.
+struct Ports {
+    robot: u16,
+    tracker: u16,
+    igtl: u16,
+}
+
+fn ports() -> Ports {
+    Ports {
+        robot: free_udp_port(),
+        tracker: free_udp_port(),
+        igtl: free_tcp_port(),
+    }
+}
+
+/// Starts `otodrill run` (it binds and waits for the robot), then the simulated world.
+fn start(f: &Files, p: &Ports, duration_s: &str, record: &Path) -> (Child, Child) {
+    let args: Vec<String> = [
+        "run",
+        "--system",
+        "hannover",
+        "--plan",
+        s(&f.plan),
+        "--trajectory",
+        "T1",
+        "--registration",
+        s(&f.registration),
+        "--calibration",
+        s(&f.calibration),
+        "--robot",
+        &format!("kuka-rsi://127.0.0.1:{}", p.robot),
+        "--tracker",
+        &format!("dtrack://127.0.0.1:{}", p.tracker),
+        "--operator",
+        "script:1",
+        "--duration-s",
+        duration_s,
+        "--record",
+        s(record),
+        "--igtl-port",
+        &p.igtl.to_string(),
+        "--static-s",
+        "1",
+        "--spin-up-s",
+        "0.2",
+        "--connect-timeout-s",
+        "10",
+    ]
+    .iter()
+    .map(|a| a.to_string())
+    .collect();
+    let run = spawn(&args);
+    std::thread::sleep(Duration::from_millis(300));
+    let sim: Vec<String> = [
+        "sim",
+        "world",
+        "--system",
+        "hannover",
+        "--robot",
+        &format!("127.0.0.1:{}", p.robot),
+        "--tracker",
+        &format!("127.0.0.1:{}", p.tracker),
+        "--duration-s",
+        "15",
+    ]
+    .iter()
+    .map(|a| a.to_string())
+    .collect();
+    (run, spawn(&sim))
+}
+
+/// The TRANSFORM device names an OpenIGTLink client on `port` receives while `run` runs.
+fn igtl_devices(port: u16, run: &mut Child) -> std::collections::BTreeSet<String> {
+    let addr = format!("127.0.0.1:{port}");
+    let start = Instant::now();
+    let mut client = loop {
+        match IgtlClient::connect(&addr, Duration::from_millis(200), DecoderConfig::default()) {
+            Ok(c) => break c,
+            Err(e) if start.elapsed() < Duration::from_secs(10) => {
+                let _ = e;
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            Err(e) => panic!("no OpenIGTLink server at {addr}: {e}"),
+        }
+    };
+    let mut names = std::collections::BTreeSet::new();
+    while run.try_wait().unwrap().is_none() && start.elapsed() < Duration::from_secs(20) {
+        for m in client.poll().unwrap_or_default() {
+            if matches!(m.body, Body::Transform(_)) {
+                names.insert(m.device_name.clone());
+            }
+            if matches!(m.body, Body::Point(_)) {
+                names.insert(format!("POINT {}", m.device_name));
+            }
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    names
+}
+
+/// How many cycles of the recording commanded a step.
+fn step_commands(record: &Path) -> usize {
+    let bytes = std::fs::read(record).unwrap();
+    let file = otodrill_formats::mcap::read(&bytes).unwrap();
+    let outputs = file.channel("/loop/outputs").unwrap().id;
+    file.messages
+        .iter()
+        .filter(|m| m.channel_id == outputs)
+        .filter(|m| {
+            let v: Value = serde_json::from_slice(&m.data).unwrap();
+            v["command"].get("Step").is_some()
+        })
+        .count()
+}
+
+fn stop(mut child: Child) -> String {
+    let _ = child.kill();
+    let mut err = String::new();
+    let _ = child.stderr.take().unwrap().read_to_string(&mut err);
+    let _ = child.wait();
+    err
+}
+
+#[test]
+fn run_drives_the_simulated_kuka_in_real_time_records_and_streams() {
+    let f = files();
+    let p = ports();
+    let record = f.dir.join("run.mcap");
+    let (mut run, sim) = start(&f, &p, "4", &record);
+    let devices = igtl_devices(p.igtl, &mut run);
+    let out = summary_of(run);
+    let sim_err = stop(sim);
+    assert!(out["cycles"].as_u64().unwrap() > 200, "{out:#}\n{sim_err}");
+    assert!(out["stopped_by"].is_null(), "{out:#}\n{sim_err}");
+    assert_ne!(out["final_state"], "fault", "{out:#}");
+    assert!((out["stop_time_s"].is_null()), "{out:#}");
+    assert_eq!(out["recording"], s(&record));
+    assert!(
+        step_commands(&record) > 10,
+        "the robot was commanded: {out:#}"
+    );
+    for d in [
+        "DrillToTracker",
+        "TcpToTracker",
+        "PatientToTracker",
+        "POINT Plan",
+    ] {
+        assert!(devices.contains(d), "{d} not among {devices:?}");
+    }
+    let replay = ok_json(&["replay", s(&record)]);
+    assert_eq!(replay["identical"], true, "{replay:#}");
+    assert_eq!(replay["cycles"], out["cycles"]);
+}
+
+#[test]
+fn killing_the_simulators_stops_the_run_on_the_robot_link() {
+    let f = files();
+    let p = ports();
+    let record = f.dir.join("killed.mcap");
+    let (run, sim) = start(&f, &p, "10", &record);
+    // The handshake, the 1 s static recording, and a second of the loop.
+    std::thread::sleep(Duration::from_millis(2_500));
+    let _ = stop(sim);
+    let t0 = Instant::now();
+    let out = summary_of(run);
+    assert!(t0.elapsed() < Duration::from_secs(3), "the run ended soon");
+    assert_eq!(out["final_state"], "fault", "{out:#}");
+    assert_eq!(out["stopped_by"], "robot-link", "{out:#}");
+    assert!(out["stop_time_s"].as_f64().unwrap() < 3.0, "{out:#}");
+    let replay = ok_json(&["replay", s(&record)]);
+    assert_eq!(replay["identical"], true, "{replay:#}");
+}
+
+#[test]
+fn missing_setup_files_name_the_command_that_makes_them() {
+    let f = files();
+    let common = [
+        "run",
+        "--system",
+        "hannover",
+        "--plan",
+        s(&f.plan),
+        "--robot",
+        "kuka-rsi://127.0.0.1:1",
+        "--tracker",
+        "dtrack://127.0.0.1:1",
+        "--operator",
+        "script:1",
+    ];
+    fails_with(&common, "otodrill register");
+    let mut args = common.to_vec();
+    args.extend(["--registration", s(&f.registration)]);
+    fails_with(&args, "otodrill calibrate two-bit");
+    let mut bad = args.clone();
+    bad.extend(["--trajectory", "T9"]);
+    fails_with(&bad, "no trajectory \"T9\"");
+}

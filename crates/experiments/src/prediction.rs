@@ -1,0 +1,291 @@
+//! Prediction before drilling (beyond the paper; issue 6, item 5): for each planned trajectory
+//! the predicted distribution of the target error and its 99.9% radius, from what the
+//! workstation itself measured before the first hole, never from the simulator's
+//! configuration. The model is [`otodrill_algorithms::prediction`]: independent zero-mean
+//! Gaussian terms whose covariances add.
+//!
+//! | term | measured quantity | model |
+//! |---|---|---|
+//! | registration | the registration's FRE | FLE by `fle_from_fre` (Fitzpatrick, West and Maurer 1998, eq. 10), then the anisotropic TRE at the target (Fitzpatrick and West 2001; trace = eq. 46) |
+//! | calibration | detent: the tip pivot's residual RMS and its poses; two-bit: the FLE of the same pointer touches | [`otodrill_algorithms::prediction::pivot_point_rms`], [`otodrill_algorithms::prediction::two_bit_tip_rms`] |
+//! | jitter | the static recording's per-axis variance (R of the fusion) | times the noise fraction of the steady-state Kalman estimate, [`otodrill_algorithms::prediction::kalman_noise_fraction`] |
+//! | control | optional: the loop's lateral tracking RMS from a dry run | across the trajectory only |
+//!
+//! Not modelled: the robot's base calibration (the loop closes on the tracker, so the
+//! hand-eye error moves the encoders' propagation, not the tip's steady position), the
+//! patient marker's jitter (its filter averages a still marker over tens of samples), and the
+//! drill axis's angle error (the loop places the tip; the axis error tilts the hole about it).
+//! Registration and calibration errors are drawn once per experiment, so they are shared by
+//! all trajectories of one run: the spread of one run's holes is smaller than the predicted
+//! distribution, which describes one trajectory over repeated preparations.
+
+use nalgebra::{Matrix3, Point3, UnitQuaternion, Vector3};
+use otodrill_algorithms::kalman::FusionConfig;
+use otodrill_algorithms::kalman::noise::VALUE_RATIO;
+use otodrill_algorithms::prediction::{self as model, PredictionError, TargetError};
+use otodrill_algorithms::registration::fle_from_fre;
+use otodrill_formats::system::TrackerKind;
+use otodrill_world::world::DRILL_LENGTH_MM;
+
+use crate::lateral::Preparation;
+use crate::procedures::orientations;
+
+/// The confidence of the predicted radii (the paper's 99.9%).
+pub const CONFIDENCE: f64 = 0.999;
+/// Poses and largest tilt of the detent's tip pivot, as `procedures::calibrate_detent` makes
+/// them (the rotations matter, through the pivot's dilution, not where they start).
+pub const DETENT_POSES: usize = 20;
+pub const DETENT_TILT_DEG: f64 = 25.0;
+/// The bit lengths of `procedures::calibrate_two_bit`, mm.
+pub const SHORT_BIT_MM: f64 = 40.0;
+pub const LONG_BIT_MM: f64 = 55.0;
+
+/// How the drill tip was calibrated, with what the workstation measured of it.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CalibrationEvidence {
+    /// A pivot of the detent marker about the drill tip (Vanderbilt): the fit's residual RMS
+    /// (`DetentResult::tip_rms_mm`, which is `Preparation::tool_calibration_rms_mm` for an
+    /// NDI tracker) and the detent's rotations relative to the tool during it.
+    Pivot {
+        residual_rms_mm: f64,
+        rotations: Vec<UnitQuaternion<f64>>,
+    },
+    /// Two bits' balls touched with the pointer (Hannover): the bit and drill lengths. Each
+    /// ball centre is a pointer touch like the registration's, so its error is taken as the
+    /// FLE that the FRE implies (an upper bound: that FLE holds the image side's error too).
+    TwoBit {
+        short_bit_mm: f64,
+        long_bit_mm: f64,
+        drill_mm: f64,
+    },
+}
+
+impl CalibrationEvidence {
+    /// The evidence of the site's method (two-bit with an ART tracker, detent with an NDI
+    /// one, as `lateral::calibrate` chooses), with the procedure's own poses and lengths.
+    pub fn for_site(tracker: TrackerKind, prep: &Preparation) -> Self {
+        match tracker {
+            TrackerKind::Dtrack => Self::TwoBit {
+                short_bit_mm: SHORT_BIT_MM,
+                long_bit_mm: LONG_BIT_MM,
+                drill_mm: DRILL_LENGTH_MM,
+            },
+            TrackerKind::Ndi => Self::Pivot {
+                residual_rms_mm: prep.tool_calibration_rms_mm,
+                rotations: orientations(&UnitQuaternion::identity(), DETENT_POSES, DETENT_TILT_DEG),
+            },
+        }
+    }
+
+    /// 3-D RMS of the calibrated tip, given the registration's FLE for the two-bit method.
+    fn tip_rms_mm(&self, fle_mm: f64) -> Result<f64, PredictionError> {
+        match self {
+            Self::Pivot {
+                residual_rms_mm,
+                rotations,
+            } => model::pivot_point_rms(*residual_rms_mm, rotations),
+            Self::TwoBit {
+                short_bit_mm,
+                long_bit_mm,
+                drill_mm,
+            } => model::two_bit_tip_rms(fle_mm, *short_bit_mm, *long_bit_mm, *drill_mm),
+        }
+    }
+}
+
+/// What the workstation measured before drilling, the prediction's only inputs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Measured {
+    /// The registration's FRE (3-D RMS over the fiducials), `Preparation::fre_mm`.
+    pub fre_mm: f64,
+    pub calibration: CalibrationEvidence,
+    /// Per-axis variance of the optical TCP in a static recording, mm²: the R that
+    /// `virtual_time::measure_fusion_noise` measured, `FusionConfig::translation.optical_var`.
+    pub jitter_var_mm2: Vector3<f64>,
+    /// The loop's lateral (2-D RMS) tracking error measured in a dry run, if one was made.
+    pub control_lateral_rms_mm: Option<f64>,
+}
+
+impl Measured {
+    /// From the preparation, the tracker's kind (for the calibration method) and the fusion's
+    /// configuration (for the static recording's noise); no dry run.
+    pub fn new(prep: &Preparation, tracker: TrackerKind, fusion: &FusionConfig) -> Self {
+        Self {
+            fre_mm: prep.fre_mm,
+            calibration: CalibrationEvidence::for_site(tracker, prep),
+            jitter_var_mm2: fusion.translation.optical_var,
+            control_lateral_rms_mm: None,
+        }
+    }
+}
+
+/// Each term's 3-D RMS at a target, mm (the terms add in quadrature).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TermRms {
+    pub registration_mm: f64,
+    pub calibration_mm: f64,
+    pub jitter_mm: f64,
+    pub control_mm: f64,
+}
+
+/// The prediction for one planned trajectory, at its target.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetPrediction {
+    pub target_img: Point3<f64>,
+    pub terms: TermRms,
+    /// The combined covariance, image axes, mm².
+    pub covariance_mm2: Matrix3<f64>,
+    /// 3-D RMS and radii of the error's magnitude (50%, 95%, 99.9%).
+    pub rms_mm: f64,
+    pub median_mm: f64,
+    pub radius_95_mm: f64,
+    pub radius_999_mm: f64,
+    /// The same across the trajectory (2-D, Table 1's quantity).
+    pub lateral_rms_mm: f64,
+    pub lateral_radius_999_mm: f64,
+}
+
+/// The terms' covariances that do not depend on the target: calibration and jitter.
+fn common_terms(m: &Measured, fle_mm: f64) -> Result<[Matrix3<f64>; 2], PredictionError> {
+    let calibration = model::isotropic_covariance(m.calibration.tip_rms_mm(fle_mm)?)?;
+    let fraction = model::kalman_noise_fraction(VALUE_RATIO)?;
+    Ok([
+        calibration,
+        model::jitter_covariance(&m.jitter_var_mm2, fraction)?,
+    ])
+}
+
+fn summarise(
+    e: &TargetError,
+    target_img: Point3<f64>,
+    terms: TermRms,
+) -> Result<TargetPrediction, PredictionError> {
+    Ok(TargetPrediction {
+        target_img,
+        terms,
+        covariance_mm2: e.covariance_mm2,
+        rms_mm: e.rms_mm(),
+        median_mm: e.radius_mm(0.5)?,
+        radius_95_mm: e.radius_mm(0.95)?,
+        radius_999_mm: e.radius_mm(CONFIDENCE)?,
+        lateral_rms_mm: e.lateral_rms_mm(),
+        lateral_radius_999_mm: e.lateral_radius_mm(CONFIDENCE)?,
+    })
+}
+
+/// The predicted error at each trajectory's target. `fiducials_img`: the registration's
+/// fiducials in image coordinates (the points registered, in the order registered: their
+/// count turns the FRE into the FLE); `trajectories_img`: `(entry, target)` per planned
+/// trajectory in image coordinates (any point along it can stand for the target, e.g. where
+/// it crosses a face of the block).
+pub fn predict_targets(
+    m: &Measured,
+    fiducials_img: &[Point3<f64>],
+    trajectories_img: &[(Point3<f64>, Point3<f64>)],
+) -> Result<Vec<TargetPrediction>, PredictionError> {
+    let fle_mm = fle_from_fre(m.fre_mm, fiducials_img.len())?;
+    let [calibration, jitter] = common_terms(m, fle_mm)?;
+    trajectories_img
+        .iter()
+        .map(|(entry, target)| {
+            let registration = model::registration_tre_covariance(fiducials_img, fle_mm, target)?;
+            let direction = model::trajectory_direction(entry, target)?;
+            let control =
+                model::lateral_covariance(m.control_lateral_rms_mm.unwrap_or(0.0), &direction)?;
+            let terms = [registration, calibration, jitter, control];
+            let rms = |c: &Matrix3<f64>| c.trace().max(0.0).sqrt();
+            let t = TermRms {
+                registration_mm: rms(&registration),
+                calibration_mm: rms(&calibration),
+                jitter_mm: rms(&jitter),
+                control_mm: rms(&control),
+            };
+            summarise(&TargetError::new(&terms, entry, target)?, *target, t)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use otodrill_algorithms::kalman::ChannelNoise;
+
+    fn prep(fre_mm: f64, tool_rms_mm: f64) -> Preparation {
+        Preparation {
+            fre_mm,
+            predicted_tre_mm: 0.0,
+            tool_calibration_rms_mm: tool_rms_mm,
+            hand_eye_residual_mm: 0.0,
+            tcp_error_mm: 0.0,
+        }
+    }
+
+    fn fusion(var: f64) -> FusionConfig {
+        let c = ChannelNoise::from_measured(Vector3::repeat(var), Vector3::repeat(var), 1.0, 0.02);
+        FusionConfig::paper(c, c)
+    }
+
+    fn spheres() -> Vec<Point3<f64>> {
+        [
+            [10.0, 10.0, 5.0],
+            [115.0, 10.0, 5.0],
+            [115.0, 65.0, 5.0],
+            [10.0, 65.0, 5.0],
+            [62.5, 37.5, 15.0],
+        ]
+        .iter()
+        .map(|c| Point3::new(c[0], c[1], c[2]))
+        .collect()
+    }
+
+    #[test]
+    fn terms_add_and_radii_follow() {
+        let p = prep(0.2, 0.1);
+        let m = Measured {
+            control_lateral_rms_mm: Some(0.05),
+            ..Measured::new(&p, TrackerKind::Ndi, &fusion(0.004))
+        };
+        let lines = [
+            (Point3::new(30.0, 20.0, 0.0), Point3::new(30.0, 20.0, -37.0)),
+            (Point3::new(90.0, 50.0, 0.0), Point3::new(95.0, 55.0, -37.0)),
+        ];
+        let out = predict_targets(&m, &spheres(), &lines).unwrap();
+        assert_eq!(out.len(), 2);
+        for t in &out {
+            let s = t.terms;
+            let sum = s.registration_mm.powi(2)
+                + s.calibration_mm.powi(2)
+                + s.jitter_mm.powi(2)
+                + s.control_mm.powi(2);
+            assert!((t.rms_mm.powi(2) - sum).abs() < 1e-12);
+            assert!((s.control_mm - 0.05).abs() < 1e-12);
+            assert!(t.median_mm < t.radius_95_mm && t.radius_95_mm < t.radius_999_mm);
+            assert!(t.lateral_radius_999_mm < t.radius_999_mm);
+            // Between the isotropic radii of the smallest and the largest principal sigma.
+            assert!(
+                t.radius_999_mm < 4.034 * t.rms_mm
+                    && t.radius_999_mm > 4.033 * t.rms_mm / 3f64.sqrt()
+            );
+        }
+        // The same measurements on the two-bit site: its tip error comes from the FLE.
+        let two_bit = Measured::new(&p, TrackerKind::Dtrack, &fusion(0.004));
+        let fle = fle_from_fre(0.2, 5).unwrap();
+        let t = predict_targets(&two_bit, &spheres(), &lines[..1]).unwrap()[0];
+        let expected =
+            model::two_bit_tip_rms(fle, SHORT_BIT_MM, LONG_BIT_MM, DRILL_LENGTH_MM).unwrap();
+        assert!((t.terms.calibration_mm - expected).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_inputs_are_refused() {
+        let m = Measured::new(&prep(0.2, 0.1), TrackerKind::Ndi, &fusion(0.004));
+        let same = [(Point3::origin(), Point3::origin())];
+        assert!(predict_targets(&m, &spheres(), &same).is_err());
+        assert!(predict_targets(&m, &spheres()[..2], &[]).is_err());
+        let bad = Measured {
+            fre_mm: f64::NAN,
+            ..m
+        };
+        assert!(predict_targets(&bad, &spheres(), &[]).is_err());
+    }
+}
