@@ -335,8 +335,6 @@ fn missing_setup_files_name_the_command_that_makes_them() {
         "kuka-rsi://127.0.0.1:1",
         "--tracker",
         "dtrack://127.0.0.1:1",
-        "--operator",
-        "script:1",
     ];
     fails_with(&common, "otodrill register");
     let mut args = common.to_vec();
@@ -345,4 +343,10 @@ fn missing_setup_files_name_the_command_that_makes_them() {
     let mut bad = args.clone();
     bad.extend(["--trajectory", "T9"]);
     fails_with(&bad, "no trajectory \"T9\"");
+    args.extend(["--calibration", s(&f.calibration)]);
+    let mut twice = args.clone();
+    twice.extend(["--calibration", s(&f.calibration)]);
+    fails_with(&twice, "two --calibration outputs give tool_T_tcp");
+    args.extend(["--operator", "keyboard"]);
+    fails_with(&args, "needs a terminal");
 }

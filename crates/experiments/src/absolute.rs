@@ -23,6 +23,7 @@ use crate::lateral::{
     ExperimentError, Preparation, RunOptions, base_setup, calibrate, drill_channel, fusion,
     idealised, open_link, preparation, registered_in,
 };
+use crate::prediction::{Measured, TargetPrediction, predict_targets};
 use crate::procedures::{self as p, Bodies};
 
 /// One trajectory's errors (sec. 6.4).
@@ -42,6 +43,8 @@ pub struct AbsoluteResult {
     pub target_error_mm: (f64, f64),
     pub axis_error_mm: (f64, f64),
     pub failed: Vec<(String, String)>,
+    /// Per planned trajectory, the target error predicted before drilling.
+    pub predicted: Vec<TargetPrediction>,
     pub pre: Volume,
     pub post: Volume,
     pub plan: Vec<Trajectory>,
@@ -118,6 +121,12 @@ pub fn run_absolute(
     let pat_t_img = registered_in(reg.fixed_t_moving.inverse(), &world, opts.ideal, &pre_pose);
     let setup0 = base_setup(&cal, pat_t_img, &b);
     let config = loop_config(cfg, fusion(&mut world, &setup0, cfg, opts.pipeline)?);
+    let lines: Vec<_> = plan
+        .iter()
+        .map(|t| (t.entry_lps_mm, t.target_lps_mm))
+        .collect();
+    let measured = Measured::new(&prep, cfg.tracker.kind, &config.fusion);
+    let predicted = predict_targets(&measured, &img, &lines).map_err(ExperimentError::from)?;
     drop(world);
     let mut link = open_link(cfg, &shared, opts.wire)?;
     let mut failed = Vec::new();
@@ -175,6 +184,7 @@ pub fn run_absolute(
         axis_error_mm: mean_sd(&ae),
         trajectories,
         failed,
+        predicted,
         pre,
         post,
         plan,

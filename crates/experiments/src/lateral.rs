@@ -2,7 +2,7 @@
 //! spheres, calibrate the drill and the robot base, drill the 24 channels under the scripted
 //! operator, and measure every hole with the CMM at the top and the bottom face.
 
-use nalgebra::{Isometry3, Point2, Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use otodrill_algorithms::kalman::{Components, FusionConfig};
 use otodrill_algorithms::registration::predicted_tre_rms;
 use otodrill_algorithms::trajectory::Channel;
@@ -23,6 +23,7 @@ use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 use rand::SeedableRng;
 
+use crate::prediction::{Measured, TargetPrediction, predict_targets};
 use crate::procedures::{self as p, Bodies, ProcedureError};
 
 /// Which pipeline to run: the paper's, ours with every improvement, or the paper's with only
@@ -117,6 +118,10 @@ pub struct LateralResult {
     pub bottom: Vec<[f64; 2]>,
     /// Holes the loop did not finish, with the reason.
     pub failed: Vec<(String, String)>,
+    /// Per hole drilled, the error predicted before drilling where the planned line meets
+    /// the top and the bottom face (from what the workstation measured).
+    pub predicted_top: Vec<TargetPrediction>,
+    pub predicted_bottom: Vec<TargetPrediction>,
 }
 
 /// Why the experiment could not run.
@@ -132,6 +137,8 @@ pub enum ExperimentError {
     Noise,
     #[error("bad safety limits: {0}")]
     Limits(#[from] otodrill_runtime::safety::BadLimit),
+    #[error("the prediction: {0}")]
+    Prediction(#[from] otodrill_algorithms::prediction::PredictionError),
     #[error("the experiment needs the simulated world behind its devices")]
     NoWorld,
     #[error("the devices on loopback: {0}")]
@@ -181,7 +188,19 @@ pub fn run_lateral(
         top: Vec::new(),
         bottom: Vec::new(),
         failed: Vec::new(),
+        predicted_top: Vec::new(),
+        predicted_bottom: Vec::new(),
     };
+    let measured = Measured::new(&prep, cfg.tracker.kind, &config.fusion);
+    let at_face = |z: f64| -> Vec<(Point3<f64>, Point3<f64>)> {
+        let along = |c: &otodrill_world::phantom::PlannedChannel| {
+            let p = face_point(c, z);
+            (p - (c.target - c.entry).normalize(), p)
+        };
+        block.channels.iter().take(n).map(along).collect()
+    };
+    result.predicted_top = predict_targets(&measured, &img, &at_face(0.0))?;
+    result.predicted_bottom = predict_targets(&measured, &img, &at_face(-block.size_mm[2]))?;
     for (k, c) in block.channels.iter().take(n).enumerate() {
         let s = drill_channel(
             link.as_mut(),
@@ -280,16 +299,18 @@ fn unreachable_channel() -> Channel {
         .unwrap_or_else(|_| panic!("a 35 mm channel is valid"))
 }
 
+/// Where the planned line of `c` meets the plane `z` of the block's frame.
+fn face_point(c: &otodrill_world::phantom::PlannedChannel, z: f64) -> Point3<f64> {
+    let d = c.target - c.entry;
+    c.entry + d * ((z - c.entry.z) / d.z)
+}
+
 /// The CMM's deviations at both faces, block frame.
 fn measure(world: &World, block: &otodrill_world::phantom::Block, n: usize, r: &mut LateralResult) {
     let Some(m) = world.phantom() else { return };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     for c in block.channels.iter().take(n) {
-        let planned = |z: f64| {
-            let d = c.target - c.entry;
-            let s = (z - c.entry.z) / d.z;
-            Point2::new(c.entry.x + d.x * s, c.entry.y + d.y * s)
-        };
+        let planned = |z: f64| face_point(c, z).xy();
         for (z, out) in [(0.0, &mut r.top), (-block.size_mm[2], &mut r.bottom)] {
             if let Some(h) = measure_hole(&m.cuts, z, planned(z), 5.0, 0.001, &mut rng) {
                 let d = h.centre - planned(z);

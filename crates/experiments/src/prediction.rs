@@ -28,17 +28,10 @@ use otodrill_formats::system::TrackerKind;
 use otodrill_world::world::DRILL_LENGTH_MM;
 
 use crate::lateral::Preparation;
-use crate::procedures::orientations;
+use crate::procedures::{DETENT_POSES, DETENT_TILT_DEG, LONG_BIT_MM, SHORT_BIT_MM, orientations};
 
 /// The confidence of the predicted radii (the paper's 99.9%).
 pub const CONFIDENCE: f64 = 0.999;
-/// Poses and largest tilt of the detent's tip pivot, as `procedures::calibrate_detent` makes
-/// them (the rotations matter, through the pivot's dilution, not where they start).
-pub const DETENT_POSES: usize = 20;
-pub const DETENT_TILT_DEG: f64 = 25.0;
-/// The bit lengths of `procedures::calibrate_two_bit`, mm.
-pub const SHORT_BIT_MM: f64 = 40.0;
-pub const LONG_BIT_MM: f64 = 55.0;
 
 /// How the drill tip was calibrated, with what the workstation measured of it.
 #[derive(Debug, Clone, PartialEq)]

@@ -21,6 +21,14 @@ pub enum ProcedureError {
     Registration(#[from] otodrill_algorithms::registration::RegistrationError),
 }
 
+/// Poses and largest tilt of the detent's tip pivot (the prediction uses them too: the
+/// rotations set the pivot's dilution).
+pub const DETENT_POSES: usize = 20;
+pub const DETENT_TILT_DEG: f64 = 25.0;
+/// The calibration bits of the two-bit method, mm.
+pub const SHORT_BIT_MM: f64 = 40.0;
+pub const LONG_BIT_MM: f64 = 55.0;
+
 /// The tracker's names of the bodies the procedures use.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Bodies {
@@ -164,8 +172,8 @@ pub fn calibrate_two_bit(
     tip: &Vector3<f64>,
 ) -> Result<cal::TwoBitResult, ProcedureError> {
     let lengths = BitLengths {
-        short_bit_mm: 40.0,
-        long_bit_mm: 55.0,
+        short_bit_mm: SHORT_BIT_MM,
+        long_bit_mm: LONG_BIT_MM,
         drill_mm: DRILL_LENGTH_MM,
     };
     let mut balls = Vec::new();
@@ -186,7 +194,7 @@ pub fn calibrate_detent(
     for back_mm in [0.0, 20.0] {
         let tcp = world.true_tcp();
         let mut samples: Vec<(Transform<Cam, Tool>, Transform<Cam, Detent>)> = Vec::new();
-        for q in orientations(&tcp.rotation, 20, 25.0) {
+        for q in orientations(&tcp.rotation, DETENT_POSES, DETENT_TILT_DEG) {
             world.place_detent_on_drill(back_mm, &q);
             let f = wait_frame(world, 120)
                 .ok_or_else(|| ProcedureError::NotSeen(b.detent.0.clone()))?;

@@ -209,6 +209,7 @@ pub(super) fn system_json(r: &SystemRows) -> Value {
             "tcp_calibration_error_mm": p.tcp_error_mm,
         },
         "failed_holes": r.result.failed.iter().map(|(h, why)| json!({"hole": h, "stopped_by": why})).collect::<Vec<_>>(),
+        "prediction": super::demo_studies::prediction_json(r),
     });
     if let Some(a) = &r.absolute {
         v["absolute"] = json!({
@@ -433,6 +434,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let report = report_json(&rows, args.seed, label(pipeline));
     write_json(&args.out.join("report.json"), &report)?;
     let mut md = markdown(&rows, args.seed, label(pipeline));
+    md.push_str(&super::demo_studies::prediction_markdown(&rows));
     md.push_str(&fusion_figures(&systems, args.seed, &args.out)?);
     if args.compare {
         md.push_str(&super::demo_studies::compare(

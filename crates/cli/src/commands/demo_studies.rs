@@ -10,6 +10,7 @@ use otodrill_algorithms::kalman::Components;
 use otodrill_algorithms::stats::{DeviationStats, deviation_stats};
 use otodrill_experiments::budget::{Source, without};
 use otodrill_experiments::lateral::{Pipeline, RunOptions};
+use otodrill_experiments::prediction::TargetPrediction;
 use otodrill_formats::system::SystemConfig;
 use serde_json::{Value, json};
 
@@ -209,4 +210,113 @@ pub(super) fn budget(
     )?;
     md.push('\n');
     Ok(md)
+}
+
+/// What the prediction before drilling said about one face, against what the CMM measured:
+/// the median predicted lateral RMS and 99.9% radius over the holes, the measured RMS and
+/// largest deviation, and the share of holes inside their own predicted radius.
+fn face_prediction(predicted: &[TargetPrediction], measured: &[[f64; 2]]) -> Value {
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let size: Vec<f64> = measured.iter().map(|d| d[0].hypot(d[1])).collect();
+    let inside = predicted
+        .iter()
+        .zip(&size)
+        .filter(|(p, s)| **s <= p.lateral_radius_999_mm)
+        .count();
+    let rms = (size.iter().map(|s| s * s).sum::<f64>() / size.len().max(1) as f64).sqrt();
+    json!({
+        "predicted_lateral_rms_mm": median(predicted.iter().map(|p| p.lateral_rms_mm).collect()),
+        "predicted_lateral_radius_999_mm": median(predicted.iter().map(|p| p.lateral_radius_999_mm).collect()),
+        "measured_rms_mm": rms,
+        "measured_max_mm": size.iter().copied().fold(0.0, f64::max),
+        "inside_predicted_radius": inside as f64 / size.len().max(1) as f64,
+    })
+}
+
+/// The prediction before drilling (issue 6, item 5) of one system, as JSON.
+pub(super) fn prediction_json(r: &SystemRows) -> Value {
+    let l = &r.result;
+    let mut v = json!({
+        "lateral": {
+            "top": face_prediction(&l.predicted_top, &l.top),
+            "bottom": face_prediction(&l.predicted_bottom, &l.bottom),
+        },
+    });
+    if let Some(a) = &r.absolute {
+        let per: Vec<Value> = a
+            .plan
+            .iter()
+            .zip(&a.predicted)
+            .map(|(t, p)| {
+                let measured = a
+                    .trajectories
+                    .iter()
+                    .find(|m| m.name == t.label)
+                    .map(|m| m.target_error_mm);
+                json!({
+                    "name": t.label,
+                    "predicted_rms_mm": p.rms_mm,
+                    "predicted_radius_999_mm": p.radius_999_mm,
+                    "terms_rms_mm": {
+                        "registration": p.terms.registration_mm,
+                        "calibration": p.terms.calibration_mm,
+                        "jitter": p.terms.jitter_mm,
+                    },
+                    "measured_target_error_mm": measured,
+                })
+            })
+            .collect();
+        v["absolute"] = Value::Array(per);
+    }
+    v
+}
+
+/// The markdown of the predictions of all systems.
+pub(super) fn prediction_markdown(rows: &[SystemRows]) -> String {
+    let mut md = String::from(
+        "## Prediction before drilling (beyond the paper)\n\nBefore any hole, from what the workstation itself measured (the FLE implied by the registration's FRE, the tracker jitter of its static recording, the calibration's residuals; never the simulator's settings): the error expected at each planned point, next to what was then measured. Lateral: median over the holes of the predicted lateral RMS and 99.9% radius at the face; measured RMS and largest deviation; share of holes inside their own predicted radius. The prediction is zero-mean: a run's shared offset (its registration and calibration are drawn once) shows as measured holes clustered off centre.\n\n| system, face | predicted RMS | predicted 99.9% radius | measured RMS | measured max | inside |\n|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        let p = prediction_json(r);
+        for face in ["top", "bottom"] {
+            let f = &p["lateral"][face];
+            let num = |k: &str| f[k].as_f64().unwrap_or(f64::NAN);
+            let _ = writeln!(
+                md,
+                "| {}, {face} | {:.3} | {:.3} | {:.3} | {:.3} | {:.0} % |",
+                title(&r.name),
+                num("predicted_lateral_rms_mm"),
+                num("predicted_lateral_radius_999_mm"),
+                num("measured_rms_mm"),
+                num("measured_max_mm"),
+                100.0 * num("inside_predicted_radius")
+            );
+        }
+    }
+    for r in rows {
+        let Some(list) = prediction_json(r)["absolute"].as_array().cloned() else {
+            continue;
+        };
+        let _ = writeln!(
+            md,
+            "\nAbsolute experiment, {}: target error (mm).\n\n| trajectory | predicted RMS | predicted 99.9% radius | measured |\n|---|---|---|---|",
+            title(&r.name)
+        );
+        for t in list {
+            let num = |k: &str| t[k].as_f64().unwrap_or(f64::NAN);
+            let _ = writeln!(
+                md,
+                "| {} | {:.3} | {:.3} | {:.3} |",
+                t["name"].as_str().unwrap_or("?"),
+                num("predicted_rms_mm"),
+                num("predicted_radius_999_mm"),
+                num("measured_target_error_mm")
+            );
+        }
+    }
+    md.push('\n');
+    md
 }

@@ -144,6 +144,11 @@ enum OperatorSpec {
 
 fn parse_operator(s: &str) -> anyhow::Result<OperatorSpec> {
     if s == "keyboard" {
+        use std::io::IsTerminal;
+        anyhow::ensure!(
+            std::io::stdin().is_terminal(),
+            "--operator keyboard needs a terminal on standard input (or use script:SPEED_MM_S)"
+        );
         return Ok(OperatorSpec::Keyboard);
     }
     let speed = s
@@ -747,6 +752,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut link = Realtime::new(robot, tracker, spindle);
     link.handshake(seconds("connect-timeout-s", a.connect_timeout_s)?)
         .with_context(|| format!("waiting for the robot at {}", a.robot))?;
+    eprintln!("run: the robot answers; recording the tracker with the robot still");
     let frames = link.record_static(seconds("static-s", a.static_s)?);
     let fusion = fusion_from_static(&frames, &markers, &cal.tool_t_tcp, &cfg).with_context(|| {
         format!(
@@ -776,6 +782,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         quit,
         stopped: false,
     };
+    eprintln!("run: {} frames recorded; the loop runs", frames.len());
     session.link.begin();
     if let Some(s) = &mut session.stream {
         s.begin();
