@@ -8,8 +8,13 @@ pub fn matrix_json<A: Frame, B: Frame>(t: &Transform<A, B>) -> Value {
     serde_json::json!(t.to_rows())
 }
 
-/// Prints a JSON value on stdout, pretty-printed, with a trailing newline.
+/// Prints a JSON value on stdout, pretty-printed, with a trailing newline. A reader that
+/// went away (`| head`) is not an error.
 pub fn print(value: &Value) -> anyhow::Result<()> {
-    println!("{}", serde_json::to_string_pretty(value)?);
-    Ok(())
+    use std::io::Write;
+    let text = serde_json::to_string_pretty(value)?;
+    match writeln!(std::io::stdout(), "{text}") {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        other => Ok(other?),
+    }
 }

@@ -45,6 +45,9 @@ fn every_command_has_help() {
         vec!["stats", "--help"],
         vec!["system", "--help"],
         vec!["demo", "--help"],
+        vec!["sim", "run", "--help"],
+        vec!["figure", "fusion", "--help"],
+        vec!["replay", "--help"],
     ] {
         assert!(otodrill(&args).status.success(), "{args:?}");
     }
@@ -648,4 +651,27 @@ fn demo_writes_a_report_with_figures() {
         text,
         std::fs::read_to_string(again.path().join("report.json")).unwrap()
     );
+}
+
+/// `sim run` over the real protocols with a fault, recorded; `replay` reproduces every command
+/// (exit 0) and, with another gain, reports where the commands part (exit 0: asked for).
+#[test]
+fn a_faulted_drilling_is_recorded_and_replays_bit_for_bit() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("run.mcap");
+    let r = ok_json(&[
+        "sim", "run", "--system", "hannover", "--seed", "4", "--inject", "occlude-tool@8",
+        "--record", s(&log),
+    ]);
+    assert_eq!(r["stopped_by"], "occlusion-tool", "{r}");
+    assert_eq!(r["final_state"], "fault");
+    assert!(r["max_depth_beyond_target_mm"].is_null(), "{r}");
+    let same = ok_json(&["replay", s(&log)]);
+    assert_eq!(same["identical"], true, "{same}");
+    assert!(same["cycles"].as_u64().unwrap() > 100);
+    let other = ok_json(&["replay", s(&log), "--kp-position", "0.05"]);
+    assert_eq!(other["identical"], false, "{other}");
+    assert!(other["first_divergence_cycle"].is_u64());
+    std::fs::write(&log, b"not a recording").unwrap();
+    fails_with(&["replay", s(&log)], "MCAP");
 }

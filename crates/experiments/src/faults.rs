@@ -10,7 +10,10 @@
 use nalgebra::{Isometry3, Point3};
 use otodrill_devices::{MarkerId, TimeUs};
 use otodrill_formats::system::SystemConfig;
+use std::path::Path;
+
 use otodrill_runtime::link::WireFaults;
+use otodrill_runtime::record::Recorder;
 use otodrill_runtime::procedure::State;
 use otodrill_runtime::virtual_time::{loop_config, run, steady_operator};
 use otodrill_world::phantom::lateral_block_from;
@@ -92,18 +95,20 @@ pub struct FaultRun {
     pub stop_time_s: Option<f64>,
     pub cycles_fault_to_stop: Option<u64>,
     pub max_lateral_deviation_mm: f64,
-    pub max_depth_beyond_target_mm: f64,
+    /// `None` when the drill never entered the material.
+    pub max_depth_beyond_target_mm: Option<f64>,
     pub target_error_mm: Option<f64>,
 }
 
 /// Drills one channel (`plan` in the block's frame, default hole H33) with `faults`, over
-/// `wire`.
+/// `wire`; with `record`, the loop's inputs and outputs go into that MCAP file.
 pub fn run_with_faults(
     cfg: &SystemConfig,
     seed: u64,
     plan: Option<(Point3<f64>, Point3<f64>)>,
     faults: &[Injection],
     wire: Wire,
+    record: Option<&Path>,
 ) -> Result<FaultRun, ExperimentError> {
     let shared = SharedWorld::new(World::from_system(cfg, seed)?);
     let mut world = shared.lock();
@@ -123,6 +128,10 @@ pub fn run_with_faults(
     let start = world.now();
     drop(world);
     let mut link = open_link(cfg, &shared, wire)?;
+    let mut recorder = record
+        .map(|path| Recorder::create(path, lp.config(), lp.setup(), lp.procedure()))
+        .transpose()
+        .map_err(|e| ExperimentError::Record(e.to_string()))?;
     let at = |s: f64| TimeUs(start.0 + (s * 1e6) as i64);
     let mut applied = vec![false; faults.len()];
     let fault_at = faults.iter().map(|f| at(f.at_s)).min();
@@ -134,7 +143,7 @@ pub fn run_with_faults(
         &mut operator,
         (entry, target),
         until,
-        None,
+        recorder.as_mut(),
         |w, t| {
             let mut wire = WireFaults::default();
             if let Some(w) = w {
@@ -145,6 +154,13 @@ pub fn run_with_faults(
             wire
         },
     );
+    if let Some(e) = s.record_error.clone() {
+        return Err(ExperimentError::Record(e));
+    }
+    recorder
+        .map(Recorder::finish)
+        .transpose()
+        .map_err(|e| ExperimentError::Record(e.to_string()))?;
     let cycle_s = config.cycle_us as f64 * 1e-6;
     // The first cycle at or after the fault in which the workstation held evidence of it.
     let evidence_time = fault_at.and_then(|f| s.evidence.iter().copied().find(|e| *e >= f));
@@ -163,7 +179,7 @@ pub fn run_with_faults(
         stop_time_s,
         cycles_fault_to_stop,
         max_lateral_deviation_mm: s.max_lateral_deviation_mm,
-        max_depth_beyond_target_mm: s.max_depth_beyond_target_mm.max(-1e9),
+        max_depth_beyond_target_mm: Some(s.max_depth_beyond_target_mm).filter(|d| d.is_finite()),
         target_error_mm,
     })
 }

@@ -137,6 +137,8 @@ pub enum ExperimentError {
     Noise,
     #[error("bad safety limits: {0}")]
     Limits(#[from] otodrill_runtime::safety::BadLimit),
+    #[error("the recording: {0}")]
+    Record(String),
     #[error("the prediction: {0}")]
     Prediction(#[from] otodrill_algorithms::prediction::PredictionError),
     #[error("the experiment needs the simulated world behind its devices")]

@@ -22,7 +22,7 @@ fn faults_stop_the_drilling(system: &str, at_s: f64, frame_cycles: u64, max_erro
     ];
     for (fault, reason, within) in cases {
         let f = [Injection::parse(&fault.replace("@30", &format!("@{at_s}"))).unwrap()];
-        let r = run_with_faults(&cfg, 3, None, &f, Wire::Loopback).unwrap();
+        let r = run_with_faults(&cfg, 3, None, &f, Wire::Loopback, None).unwrap();
         assert_eq!(r.final_state, State::Fault, "{system} {fault}: {r:?}");
         assert_eq!(r.stopped_by, Some(reason), "{fault}");
         let n = r
@@ -35,7 +35,7 @@ fn faults_stop_the_drilling(system: &str, at_s: f64, frame_cycles: u64, max_erro
         );
         assert_eq!(r.target_error_mm, None);
     }
-    let clean = run_with_faults(&cfg, 3, None, &[], Wire::Loopback).unwrap();
+    let clean = run_with_faults(&cfg, 3, None, &[], Wire::Loopback, None).unwrap();
     assert_eq!((clean.final_state, clean.stopped_by), (State::Done, None));
     assert!(
         clean.max_lateral_deviation_mm < max_error_mm

@@ -1,7 +1,8 @@
 //! `otodrill sim run --system FILE [--plan FILE] [--seed N] [--inject FAULT@SECONDS ...]
 //! [--direct]`: one drilling in virtual time against the world, every device behind its real
 //! protocol on loopback in lockstep (or, `--direct`, without protocols), with faults injected,
-//! and a JSON summary of how the workstation stopped (issue 5, item 9).
+//! and a JSON summary of how the workstation stopped (issue 5, item 9). `--record FILE` keeps
+//! the loop's MCAP recording.
 
 use std::path::PathBuf;
 
@@ -37,6 +38,9 @@ pub struct Args {
     /// wire faults then go through the codecs only).
     #[arg(long)]
     direct: bool,
+    /// Record the loop's inputs and outputs in this MCAP file (`otodrill replay` reruns it).
+    #[arg(long)]
+    record: Option<PathBuf>,
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
@@ -61,7 +65,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     } else {
         Wire::Loopback
     };
-    let r = run_with_faults(&cfg, a.seed, plan, &faults, wire).context("the drilling")?;
+    let r = run_with_faults(&cfg, a.seed, plan, &faults, wire, a.record.as_deref())
+        .context("the drilling")?;
     output::print(&json!({
         "final_state": r.final_state.name(),
         "stopped_by": r.stopped_by,
