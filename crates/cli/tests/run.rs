@@ -32,6 +32,16 @@ use otodrill_protocols::igtl::{Body, DecoderConfig};
 use otodrill_world::world::World;
 use serde_json::{Value, json};
 
+/// The real-time sessions run one at a time: two at once (each a simulated world and a loop)
+/// on a 2-core machine starve each other's simulators into missed handshakes.
+static REALTIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    REALTIME
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 fn free_udp_port() -> u16 {
     let s = UdpSocket::bind("127.0.0.1:0").unwrap();
     s.local_addr().unwrap().port()
@@ -274,6 +284,7 @@ fn stop(mut child: Child) -> String {
 
 #[test]
 fn run_drives_the_simulated_kuka_in_real_time_records_and_streams() {
+    let _one = one_at_a_time();
     let f = files();
     let p = ports();
     let record = f.dir.join("run.mcap");
@@ -305,6 +316,7 @@ fn run_drives_the_simulated_kuka_in_real_time_records_and_streams() {
 
 #[test]
 fn killing_the_simulators_stops_the_run_on_the_robot_link() {
+    let _one = one_at_a_time();
     let f = files();
     let p = ports();
     let record = f.dir.join("killed.mcap");

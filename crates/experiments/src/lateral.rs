@@ -147,14 +147,6 @@ pub enum ExperimentError {
     Loopback(#[from] LoopbackError),
 }
 
-fn gates() -> QualityGates {
-    QualityGates {
-        max_fre_mm: 1.0,
-        max_predicted_tre_mm: 1.0,
-        max_calibration_rms_mm: 1.0,
-        max_hand_eye_residual_mm: 2.0,
-    }
-}
 
 /// Runs the lateral experiment on `cfg`'s system with `seed`, drilling `holes` of the 24
 /// (all when `None`). `progress` is called after each hole.
@@ -410,7 +402,7 @@ pub fn drill_setup(
         img_r_tcp: channel.facing_rotation(&Vector3::x(), &roll_hint),
         ..setup0.clone()
     };
-    let mut procedure = Procedure::new(gates());
+    let mut procedure = Procedure::new(QualityGates::DEFAULT);
     procedure.handle(
         world.now(),
         Event::Registration {

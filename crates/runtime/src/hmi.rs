@@ -47,6 +47,10 @@ pub struct ScriptSegment {
 /// A source of the operator's input, asked once per control cycle of `dt_s`.
 pub trait Operator {
     fn input(&mut self, now: TimeUs, dt_s: f64) -> HmiInput;
+    /// Whether the operator has asked to end the session (the loop then holds and stops).
+    fn wants_to_stop(&self) -> bool {
+        false
+    }
 }
 
 /// A scripted operator (experiments): the segments in time order.

@@ -43,6 +43,19 @@ pub struct QualityGates {
     pub max_hand_eye_residual_mm: f64,
 }
 
+impl QualityGates {
+    /// The workstation's gates: registration FRE and predicted TRE, and the drill's
+    /// calibration residual, within 1 mm (the paper's sub-millimetre goal); the hand-eye loop
+    /// residual within 2 mm (the loop closes on the tracker, so the base calibration matters
+    /// less).
+    pub const DEFAULT: Self = Self {
+        max_fre_mm: 1.0,
+        max_predicted_tre_mm: 1.0,
+        max_calibration_rms_mm: 1.0,
+        max_hand_eye_residual_mm: 2.0,
+    };
+}
+
 /// What happens to the procedure.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Event {

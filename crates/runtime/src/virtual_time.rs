@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, Point3};
 use otodrill_algorithms::control::{PiGains, PiLimits};
 use otodrill_algorithms::kalman::{ChannelNoise, FusionConfig, estimate_static_noise};
 use otodrill_algorithms::patient_filter::PatientFilterParams;
-use otodrill_devices::{MarkerId, TimeUs, TrackerFrame};
+use otodrill_devices::{MarkerId, RobotCommand, TimeUs, TrackerFrame};
 use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Cam, Rob, Tcp, Tool};
@@ -226,6 +226,12 @@ pub fn run(
         };
         let tap = link.exchange(t, faults);
         let hmi = operator.input(t, cycle_us as f64 * 1e-6);
+        if operator.wants_to_stop() {
+            link.send(t, &RobotCommand::Hold, false);
+            s.stopped_by = Some("operator");
+            s.stop_time = Some(t);
+            break;
+        }
         let spindle_at_speed = link.spindle_at_speed();
         let inputs = Inputs {
             now: t,

@@ -7,9 +7,7 @@
 //! its axis), then the loop runs from time zero until the procedure is done or faulted, or
 //! `--duration-s`, or the operator quits; the robot is then told to stop.
 
-use std::cell::Cell;
 use std::path::{Path, PathBuf};
-use std::rc::Rc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, bail};
@@ -46,14 +44,6 @@ use serde_json::{Value, json};
 
 use super::track::plus_name;
 use crate::output;
-
-/// The quality gates the procedure must pass before drilling (those of the experiments).
-const GATES: QualityGates = QualityGates {
-    max_fre_mm: 1.0,
-    max_predicted_tre_mm: 1.0,
-    max_calibration_rms_mm: 1.0,
-    max_hand_eye_residual_mm: 2.0,
-};
 
 /// How often the plan is sent again to OpenIGTLink clients, µs.
 const PLAN_PERIOD_US: i64 = 1_000_000;
@@ -470,7 +460,7 @@ fn marker_pose(frame: &TrackerFrame, id: &MarkerId) -> Option<Isometry3<f64>> {
 
 /// The procedure past its gates, from the files' numbers.
 fn procedure(reg: &Registration, cal: &Calibration) -> anyhow::Result<Procedure> {
-    let mut p = Procedure::new(GATES);
+    let mut p = Procedure::new(QualityGates::DEFAULT);
     p.handle(
         TimeUs(0),
         Event::Registration {
@@ -609,12 +599,10 @@ impl Stream {
     }
 }
 
-/// The real-time link as the loop drives it, with the stream and the operator's quit.
+/// The real-time link as the loop drives it, with the stream.
 struct Session {
     link: Realtime,
     stream: Option<Stream>,
-    quit: Rc<Cell<bool>>,
-    stopped: bool,
 }
 
 impl Link for Session {
@@ -622,17 +610,8 @@ impl Link for Session {
         None
     }
 
-    /// After the operator quits, the robot is stopped and its state no longer reaches the
-    /// loop, which then holds (robot-link) and ends the run.
     fn exchange(&mut self, t: TimeUs, faults: WireFaults) -> Tap {
-        let mut tap = self.link.exchange(t, faults);
-        if self.quit.get() {
-            if !self.stopped {
-                self.link.finish();
-                self.stopped = true;
-            }
-            tap.robot = None;
-        }
+        let tap = self.link.exchange(t, faults);
         if let Some(s) = &mut self.stream {
             s.cycle(t, tap.frame.as_ref());
         }
@@ -648,30 +627,26 @@ impl Link for Session {
     }
 }
 
-/// The terminal's keyboard, whose quit ends the session.
-struct Keyboard {
-    term: TerminalOperator,
-    quit: Rc<Cell<bool>>,
-}
+/// The terminal's keyboard: q or Ctrl-C ends the session (the loop holds and stops).
+struct Keyboard(TerminalOperator);
 
 impl Operator for Keyboard {
     fn input(&mut self, now: TimeUs, dt_s: f64) -> HmiInput {
-        let input = self.term.input(now, dt_s);
-        if self.term.wants_to_quit() {
-            self.quit.set(true);
-        }
-        input
+        self.0.input(now, dt_s)
+    }
+
+    fn wants_to_stop(&self) -> bool {
+        self.0.wants_to_quit()
     }
 }
 
-fn operator(spec: &OperatorSpec, quit: &Rc<Cell<bool>>) -> anyhow::Result<Box<dyn Operator>> {
+fn operator(spec: &OperatorSpec) -> anyhow::Result<Box<dyn Operator>> {
     Ok(match spec {
         OperatorSpec::Script(v) => Box::new(steady_operator(TimeUs(0), *v)),
-        OperatorSpec::Keyboard => Box::new(Keyboard {
-            term: TerminalOperator::stdin(KeyboardConfig::default())
+        OperatorSpec::Keyboard => Box::new(Keyboard(
+            TerminalOperator::stdin(KeyboardConfig::default())
                 .context("--operator keyboard needs a terminal on standard input")?,
-            quit: quit.clone(),
-        }),
+        )),
     })
 }
 
@@ -705,7 +680,7 @@ fn summary(s: &RunSummary, lp: &ControlLoop, session: &Session, recording: &Path
         "cycles": s.cycles,
         "recording": recording.display().to_string(),
         "record_error": s.record_error,
-        "operator_quit": session.quit.get(),
+        "operator_quit": s.stopped_by == Some("operator"),
         "transitions": transitions,
         "link": session.link.stats(),
         "last_device_error": session.link.last_error(),
@@ -713,17 +688,29 @@ fn summary(s: &RunSummary, lp: &ControlLoop, session: &Session, recording: &Path
     })
 }
 
-pub fn run(a: Args) -> anyhow::Result<()> {
+/// Everything read from the files and flags before any device is touched.
+struct Plan {
+    cfg: SystemConfig,
+    trajectory: Trajectory,
+    channel: Channel,
+    reg: Registration,
+    cal: Calibration,
+    procedure: Procedure,
+    markers: [MarkerId; 3],
+    operator: OperatorSpec,
+    components: Components,
+    until: TimeUs,
+    recording: PathBuf,
+}
+
+/// Reads and checks the inputs: the plan, the setup files, the gates, the flags.
+fn read_inputs(a: &Args) -> anyhow::Result<Plan> {
     let cfg = SystemConfig::load(&a.system)?;
     let trajectory = pick_trajectory(&a.plan, a.trajectory.as_deref())?;
     let channel = Channel::new(trajectory.entry_lps_mm, trajectory.target_lps_mm)
         .map_err(|e| anyhow::anyhow!("trajectory {:?}: {e}", trajectory.label))?;
     let reg = read_registration(a.registration.as_deref())?;
     let cal = read_calibration(&a.calibration)?;
-    let procedure = procedure(&reg, &cal)?;
-    let markers = role_markers(&cfg)?;
-    let spec = parse_operator(&a.operator)?;
-    let components = fusion_components(&a.filter)?;
     let until = match a.duration_s {
         Some(d) => TimeUs(seconds("duration-s", d)?.as_micros() as i64),
         None => TimeUs(i64::MAX / 2),
@@ -736,16 +723,34 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             a.out.join("run.mcap")
         }
     };
+    Ok(Plan {
+        procedure: procedure(&reg, &cal)?,
+        markers: role_markers(&cfg)?,
+        operator: parse_operator(&a.operator)?,
+        components: fusion_components(&a.filter)?,
+        cfg,
+        trajectory,
+        channel,
+        reg,
+        cal,
+        until,
+        recording,
+    })
+}
+
+/// Connects the devices (and the OpenIGTLink server), waits for the robot and records the
+/// tracker still; the link, the stream and the static frames.
+fn connect(a: &Args, p: &Plan) -> anyhow::Result<(Realtime, Option<Stream>, Vec<TrackerFrame>)> {
     let spindle = Spindle::new(seconds("spin-up-s", a.spin_up_s)?.as_micros() as i64);
-    let robot = connect_robot(&a.robot, &cfg)?;
-    let tracker = connect_tracker(&a.tracker, &cfg, &system_dir(&a.system))?;
+    let robot = connect_robot(&a.robot, &p.cfg)?;
+    let tracker = connect_tracker(&a.tracker, &p.cfg, &system_dir(&a.system))?;
     let stream = match a.igtl_port {
         Some(port) => Some(Stream::bind(
             &format!("{}:{port}", a.igtl_host),
-            &markers,
-            &reg,
-            &cal,
-            &trajectory,
+            &p.markers,
+            &p.reg,
+            &p.cal,
+            &p.trajectory,
         )?),
         None => None,
     };
@@ -754,40 +759,47 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         .with_context(|| format!("waiting for the robot at {}", a.robot))?;
     eprintln!("run: the robot answers; recording the tracker with the robot still");
     let frames = link.record_static(seconds("static-s", a.static_s)?);
-    let fusion = fusion_from_static(&frames, &markers, &cal.tool_t_tcp, &cfg).with_context(|| {
+    Ok((link, stream, frames))
+}
+
+/// The loop for the plan, with the fusion's noise and the drill's roll from `frames`.
+fn control_loop(p: Plan, frames: &[TrackerFrame]) -> anyhow::Result<ControlLoop> {
+    let m = &p.markers;
+    let fusion = fusion_from_static(frames, m, &p.cal.tool_t_tcp, &p.cfg).with_context(|| {
         format!(
             "the tracker saw the drill ({}) and the robot base ({}) together in fewer than two of \
              {} frames of the static recording",
-            markers[0].0,
-            markers[1].0,
+            m[0].0,
+            m[1].0,
             frames.len()
         )
     })?;
     let setup = Setup {
-        tool_t_tcp: cal.tool_t_tcp,
-        rob_t_base: cal.rob_t_base,
-        pat_t_img: reg.pat_t_img,
-        markers: markers.clone(),
-        channel,
-        img_r_tcp: facing(&frames, &markers, &reg, &cal, &channel)?,
+        tool_t_tcp: p.cal.tool_t_tcp,
+        rob_t_base: p.cal.rob_t_base,
+        pat_t_img: p.reg.pat_t_img,
+        markers: m.clone(),
+        channel: p.channel,
+        img_r_tcp: facing(frames, m, &p.reg, &p.cal, &p.channel)?,
     };
-    let config = loop_config(&cfg, fusion.with(components));
-    let mut lp = ControlLoop::new(config, setup, procedure)?;
+    let config = loop_config(&p.cfg, fusion.with(p.components));
+    Ok(ControlLoop::new(config, setup, p.procedure)?)
+}
+
+pub fn run(a: Args) -> anyhow::Result<()> {
+    let plan = read_inputs(&a)?;
+    let (link, stream, frames) = connect(&a, &plan)?;
+    let mut op = operator(&plan.operator)?;
+    let (until, recording) = (plan.until, plan.recording.clone());
+    let line = (plan.trajectory.entry_lps_mm, plan.trajectory.target_lps_mm);
+    let mut lp = control_loop(plan, &frames)?;
     let mut recorder = Recorder::create(&recording, lp.config(), lp.setup(), lp.procedure())?;
-    let quit = Rc::new(Cell::new(false));
-    let mut op = operator(&spec, &quit)?;
-    let mut session = Session {
-        link,
-        stream,
-        quit,
-        stopped: false,
-    };
+    let mut session = Session { link, stream };
     eprintln!("run: {} frames recorded; the loop runs", frames.len());
     session.link.begin();
     if let Some(s) = &mut session.stream {
         s.begin();
     }
-    let line = (trajectory.entry_lps_mm, trajectory.target_lps_mm);
     let s = run_loop(
         &mut session,
         &mut lp,
