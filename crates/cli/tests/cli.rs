@@ -660,8 +660,16 @@ fn a_faulted_drilling_is_recorded_and_replays_bit_for_bit() {
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("run.mcap");
     let r = ok_json(&[
-        "sim", "run", "--system", "hannover", "--seed", "4", "--inject", "occlude-tool@8",
-        "--record", s(&log),
+        "sim",
+        "run",
+        "--system",
+        "hannover",
+        "--seed",
+        "4",
+        "--inject",
+        "occlude-tool@8",
+        "--record",
+        s(&log),
     ]);
     assert_eq!(r["stopped_by"], "occlusion-tool", "{r}");
     assert_eq!(r["final_state"], "fault");

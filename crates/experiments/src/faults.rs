@@ -13,8 +13,8 @@ use otodrill_formats::system::SystemConfig;
 use std::path::Path;
 
 use otodrill_runtime::link::WireFaults;
-use otodrill_runtime::record::Recorder;
 use otodrill_runtime::procedure::State;
+use otodrill_runtime::record::Recorder;
 use otodrill_runtime::virtual_time::{loop_config, run, steady_operator};
 use otodrill_world::phantom::lateral_block_from;
 use otodrill_world::seam::SharedWorld;

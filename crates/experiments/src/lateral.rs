@@ -147,7 +147,6 @@ pub enum ExperimentError {
     Loopback(#[from] LoopbackError),
 }
 
-
 /// Runs the lateral experiment on `cfg`'s system with `seed`, drilling `holes` of the 24
 /// (all when `None`). `progress` is called after each hole.
 pub fn run_lateral(
