@@ -84,15 +84,32 @@ impl PoseController {
         actual: &Isometry3<f64>,
         dt_s: f64,
     ) -> Vector6<f64> {
+        self.step_with(desired, actual, &Vector6::zeros(), dt_s)
+    }
+
+    /// [`Self::step`] plus a feed-forward increment `[mm; rad]` (the desired pose's own motion
+    /// this cycle), inside the same step limits: a moving target is followed without the
+    /// lag a PI needs to build up on a ramp.
+    pub fn step_with(
+        &mut self,
+        desired: &Isometry3<f64>,
+        actual: &Isometry3<f64>,
+        feed_forward: &Vector6<f64>,
+        dt_s: f64,
+    ) -> Vector6<f64> {
         let (g, l) = (self.gains, self.limits);
         let e_p = desired.translation.vector - actual.translation.vector;
         let e_r = orientation_error(&desired.rotation, &actual.rotation);
+        let (ff_p, ff_r) = (
+            feed_forward.fixed_rows::<3>(0).into_owned(),
+            feed_forward.fixed_rows::<3>(3).into_owned(),
+        );
         let (u_p, sat_p) = clamp_norm(
-            e_p * g.kp_position + self.integral_mm_s * g.ki_position_per_s,
+            e_p * g.kp_position + self.integral_mm_s * g.ki_position_per_s + ff_p,
             l.max_step_mm,
         );
         let (u_r, sat_r) = clamp_norm(
-            e_r * g.kp_orientation + self.integral_rad_s * g.ki_orientation_per_s,
+            e_r * g.kp_orientation + self.integral_rad_s * g.ki_orientation_per_s + ff_r,
             l.max_step_rad,
         );
         // Conditional integration: only while the output is not saturated (anti-windup).
@@ -216,5 +233,29 @@ mod tests {
             Vector6::new(0.0, -1.0, 0.0, 0.0, 0.0, 0.1),
             epsilon = 1e-12
         );
+    }
+
+    /// A ramp (the insertion at constant speed) followed by a robot that moves by what it is
+    /// told: proportional control alone lags by v / kp (closed form), with the feed-forward
+    /// the lag decays to nothing.
+    #[test]
+    fn feed_forward_removes_the_lag_on_a_ramp() {
+        let (v, kp) = (0.01, 0.3); // mm per cycle, per cycle
+        let settled_lag = |ff: bool| {
+            let mut c = ctl(kp, 0.0);
+            let mut x = 0.0;
+            let mut lag = 0.0;
+            for k in 0..200 {
+                let d = v * f64::from(k);
+                let des = Isometry3::translation(d, 0.0, 0.0);
+                let act = Isometry3::translation(x, 0.0, 0.0);
+                let feed = Vector6::new(if ff && k > 0 { v } else { 0.0 }, 0.0, 0.0, 0.0, 0.0, 0.0);
+                lag = d - x;
+                x += c.step_with(&des, &act, &feed, 0.012)[0];
+            }
+            lag
+        };
+        assert!(settled_lag(true).abs() < 1e-9, "{}", settled_lag(true));
+        assert_relative_eq!(settled_lag(false), v / kp, max_relative = 1e-6);
     }
 }

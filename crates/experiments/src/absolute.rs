@@ -12,6 +12,7 @@ use otodrill_imaging::channel::ChannelSearch;
 use otodrill_imaging::evaluate::{evaluate, mean_sd};
 use otodrill_imaging::localise::{LocaliseParams, find_fiducials};
 use otodrill_imaging::volume::Volume;
+use otodrill_runtime::cycle::LoopConfig;
 use otodrill_runtime::procedure::State;
 use otodrill_runtime::virtual_time::loop_config;
 use otodrill_world::ct::{CtParams, scan};
@@ -112,7 +113,11 @@ pub fn run_absolute(
             target_lps_mm: pre_pose * c.target,
         })
         .collect();
-    let cal = idealised(calibrate(&mut world, cfg, &b)?, &world, opts.ideal);
+    let cal = idealised(
+        calibrate(&mut world, cfg, &b, opts.pipeline)?,
+        &world,
+        opts.ideal,
+    );
     let truth = p::block_points_in_cam(&world, &block.spheres);
     let reg = p::register_spheres(&mut world, &b, &cal.pointer_tip, &img, &truth)
         .map_err(ExperimentError::from)?;
@@ -120,7 +125,10 @@ pub fn run_absolute(
     let prep = preparation(&cal, reg.fre_rms_mm, &img, &targets)?;
     let pat_t_img = registered_in(reg.fixed_t_moving.inverse(), &world, opts.ideal, &pre_pose);
     let setup0 = base_setup(&cal, pat_t_img, &b);
-    let config = loop_config(cfg, fusion(&mut world, &setup0, cfg, opts.pipeline)?);
+    let config = LoopConfig {
+        feed_forward: opts.pipeline.feed_forward,
+        ..loop_config(cfg, fusion(&mut world, &setup0, cfg, opts.pipeline)?)
+    };
     let lines: Vec<_> = plan
         .iter()
         .map(|t| (t.entry_lps_mm, t.target_lps_mm))

@@ -83,7 +83,7 @@ mod tests {
     #[test]
     fn each_source_changes_only_its_own_settings() {
         let cfg = SystemConfig::from_embedded("hannover").unwrap().unwrap();
-        let opts = RunOptions::new(Pipeline::Improved);
+        let opts = RunOptions::new(Pipeline::IMPROVED);
         let (c, o) = without(&cfg, &opts, &[Source::Calibration]);
         assert_eq!(
             (c, o.ideal.calibration, o.ideal.registration),

@@ -115,7 +115,7 @@ pub fn run_with_faults(
     let block = lateral_block_from(&cfg.sim.phantoms.lateral);
     world.mount(block.clone());
     let b = Bodies::default();
-    let cal = calibrate(&mut world, cfg, &b)?;
+    let cal = calibrate(&mut world, cfg, &b, Pipeline::IMPROVED)?;
     let img = block.measured_spheres(cfg.sim.phantoms.lateral.calliper_resolution_mm);
     let truth = p::block_points_in_cam(&world, &block.spheres);
     let reg = p::register_spheres(&mut world, &b, &cal.pointer_tip, &img, &truth)?;
@@ -123,7 +123,7 @@ pub fn run_with_faults(
         plan.unwrap_or_else(|| (block.channels[10].entry, block.channels[10].target));
     let prep = preparation(&cal, reg.fre_rms_mm, &img, &[target])?;
     let setup0 = base_setup(&cal, reg.fixed_t_moving.inverse(), &b);
-    let config = loop_config(cfg, fusion(&mut world, &setup0, cfg, Pipeline::Improved)?);
+    let config = loop_config(cfg, fusion(&mut world, &setup0, cfg, Pipeline::IMPROVED)?);
     let (mut lp, script_start) = drill_setup(&world, &config, &setup0, &prep, entry, target)?;
     let start = world.now();
     drop(world);

@@ -3,6 +3,7 @@
 //! operator, and measure every hole with the CMM at the top and the bottom face.
 
 use nalgebra::{Isometry3, Point3, Vector3};
+use otodrill_algorithms::calibration::{HandEyeMethod, HandEyeOptions};
 use otodrill_algorithms::kalman::{Components, FusionConfig};
 use otodrill_algorithms::registration::predicted_tre_rms;
 use otodrill_algorithms::trajectory::Channel;
@@ -26,22 +27,40 @@ use rand::SeedableRng;
 use crate::prediction::{Measured, TargetPrediction, predict_targets};
 use crate::procedures::{self as p, Bodies, ProcedureError};
 
-/// Which pipeline to run: the paper's, ours with every improvement, or the paper's with only
-/// some of the fusion's improvements (each one's own share).
+/// Which pipeline to run: the paper's methods, or ours, component by component (issue 6,
+/// item 4): the fusion's three improvements (`Components`), the calibration's (the robot base
+/// by Park-Martin refined jointly by least squares instead of the classic closed form of
+/// Tsai-Lenz), and the control's (the desired pose's own motion fed forward on top of the PI,
+/// which alone lags a moving target).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Pipeline {
-    Paper,
-    Improved,
-    Fusion(Components),
+pub struct Pipeline {
+    pub fusion: Components,
+    pub refined_hand_eye: bool,
+    pub feed_forward: bool,
 }
 
 impl Pipeline {
-    /// The fusion's components this pipeline runs.
-    pub fn components(self) -> Components {
-        match self {
-            Self::Paper => Components::PAPER,
-            Self::Improved => Components::ALL,
-            Self::Fusion(c) => c,
+    pub const PAPER: Self = Self {
+        fusion: Components::PAPER,
+        refined_hand_eye: false,
+        feed_forward: false,
+    };
+    pub const IMPROVED: Self = Self {
+        fusion: Components::ALL,
+        refined_hand_eye: true,
+        feed_forward: true,
+    };
+
+    /// The hand-eye calibration's options of this pipeline.
+    pub fn hand_eye(self) -> HandEyeOptions {
+        if self.refined_hand_eye {
+            HandEyeOptions::default()
+        } else {
+            HandEyeOptions {
+                method: HandEyeMethod::TsaiLenz,
+                refine: false,
+                ..HandEyeOptions::default()
+            }
         }
     }
 }
@@ -161,7 +180,11 @@ pub fn run_lateral(
     let block = lateral_block_from(&cfg.sim.phantoms.lateral);
     world.mount(block.clone());
     let b = Bodies::default();
-    let cal = idealised(calibrate(&mut world, cfg, &b)?, &world, opts.ideal);
+    let cal = idealised(
+        calibrate(&mut world, cfg, &b, opts.pipeline)?,
+        &world,
+        opts.ideal,
+    );
     // Image space of the lateral experiment: the block's own frame, spheres by calliper.
     let img = block.measured_spheres(cfg.sim.phantoms.lateral.calliper_resolution_mm);
     let truth = p::block_points_in_cam(&world, &block.spheres);
@@ -170,7 +193,10 @@ pub fn run_lateral(
     let prep = preparation(&cal, reg.fre_rms_mm, &img, &targets)?;
     let pat_t_img = registered(reg.fixed_t_moving.inverse(), &world, opts.ideal);
     let setup0 = base_setup(&cal, pat_t_img, &b);
-    let config = loop_config(cfg, fusion(&mut world, &setup0, cfg, opts.pipeline)?);
+    let config = LoopConfig {
+        feed_forward: opts.pipeline.feed_forward,
+        ..loop_config(cfg, fusion(&mut world, &setup0, cfg, opts.pipeline)?)
+    };
     drop(world);
     let mut link = open_link(cfg, &shared, opts.wire)?;
     let n = holes
@@ -226,7 +252,7 @@ pub fn fusion(
 ) -> Result<FusionConfig, ExperimentError> {
     let f = measure_fusion_noise(world, &setup.markers, &setup.tool_t_tcp, 2_000_000, cfg)
         .ok_or(ExperimentError::Noise)?;
-    Ok(f.with(pipeline.components()))
+    Ok(f.with(pipeline.fusion))
 }
 
 /// The calibration, or with `ideal.calibration` the scene's true drill tip and robot base
@@ -330,6 +356,7 @@ pub fn calibrate(
     world: &mut World,
     cfg: &SystemConfig,
     b: &Bodies,
+    pipeline: Pipeline,
 ) -> Result<Calibrated, ExperimentError> {
     let divot = world
         .cam_t_block()
@@ -350,6 +377,7 @@ pub fn calibrate(
         b,
         cfg.robot.max_step_mm,
         cfg.robot.max_step_deg.to_radians(),
+        &pipeline.hand_eye(),
     )?;
     let rob_t_base = he
         .rob_t_base

@@ -233,6 +233,7 @@ pub fn calibrate_hand_eye(
     b: &Bodies,
     step_mm: f64,
     step_rad: f64,
+    options: &HandEyeOptions,
 ) -> Result<cal::HandEyeResult, ProcedureError> {
     let turns = [
         [0.0, 0.0, 0.0],
@@ -271,12 +272,7 @@ pub fn calibrate_hand_eye(
         step_mm,
         step_rad,
     );
-    Ok(cal::hand_eye(
-        &robot,
-        &tool,
-        Some(&rob),
-        &HandEyeOptions::default(),
-    )?)
+    Ok(cal::hand_eye(&robot, &tool, Some(&rob), options)?)
 }
 
 /// The camera-frame positions of points given in the mounted phantom's frame (the truth the

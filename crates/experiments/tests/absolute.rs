@@ -12,7 +12,7 @@ fn six_channels_scanned_before_and_after() {
         voxel_mm: 0.4,
         ..CtParams::default()
     };
-    let r = run_absolute(&cfg, 2, &RunOptions::new(Pipeline::Improved), &ct).unwrap();
+    let r = run_absolute(&cfg, 2, &RunOptions::new(Pipeline::IMPROVED), &ct).unwrap();
     eprintln!(
         "{:?}\n{:?}\ntarget {:?} axis {:?} failed {:?}",
         r.preparation, r.trajectories, r.target_error_mm, r.axis_error_mm, r.failed

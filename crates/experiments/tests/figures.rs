@@ -126,7 +126,7 @@ fn fig12_of_an_absolute_run_maps_the_plan_onto_its_channel() {
         3,
         &RunOptions {
             wire: Wire::Direct,
-            ..RunOptions::new(Pipeline::Improved)
+            ..RunOptions::new(Pipeline::IMPROVED)
         },
         &ct,
     )

@@ -11,7 +11,7 @@ fn a_few_holes_on_each_system() {
         let r = run_lateral(
             &cfg,
             1,
-            &RunOptions::new(Pipeline::Paper),
+            &RunOptions::new(Pipeline::PAPER),
             Some(3),
             |_, _| {},
         )

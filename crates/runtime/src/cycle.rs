@@ -45,9 +45,13 @@ pub struct LoopConfig {
     pub standoff_mm: f64,
     pub max_insertion_speed_mm_s: f64,
     pub retract_speed_mm_s: f64,
-    /// At the standoff within these for `align_cycles`: aligned.
+    /// At the standoff with the mean offset of the last `align_cycles` cycles within this:
+    /// aligned (the same test ends drilling and retraction).
     pub align_tolerance_mm: f64,
     pub align_cycles: u32,
+    /// Add the desired pose's own motion each cycle to the PI's output (ours; the paper's
+    /// control is the PI alone).
+    pub feed_forward: bool,
 }
 
 /// What one cycle receives.
@@ -102,7 +106,12 @@ pub struct ControlLoop {
     estimate: Option<PoseEstimate>,
     /// The filtered patient pose when drilling began (its motion is measured against it).
     pat_at_start: Option<Isometry3<f64>>,
-    aligned_for: u32,
+    /// Desired minus actual TCP position over the last `align_cycles` cycles: the TCP is on
+    /// its desired pose when their mean is within the tolerance (a mean, so that tracker noise
+    /// on the estimate does not keep a converged loop from counting as aligned).
+    offsets: std::collections::VecDeque<Vector3<f64>>,
+    /// The last cycle's desired TCP (for the feed-forward).
+    last_desired: Option<Isometry3<f64>>,
     /// The first cycle's time (the tracker is silent since then until its first frame).
     started: TimeUs,
 }
@@ -125,6 +134,7 @@ impl ControlLoop {
         procedure: Procedure,
     ) -> Result<Self, crate::safety::BadLimit> {
         let supervisor = Supervisor::new(config.safety)?;
+        let window = config.align_cycles as usize + 1;
         let insertion = Insertion {
             depth_mm: -config.standoff_mm,
             min_mm: -config.standoff_mm,
@@ -148,7 +158,8 @@ impl ControlLoop {
             encoders: Vec::with_capacity(ENCODER_BUFFER),
             estimate: None,
             pat_at_start: None,
-            aligned_for: 0,
+            offsets: std::collections::VecDeque::with_capacity(window),
+            last_desired: None,
             started: TimeUs(i64::MIN),
         })
     }
@@ -203,13 +214,7 @@ impl ControlLoop {
         if let Some(rob) = self.marker(1) {
             self.base.step(&rob);
         }
-        if let (Some(tool), Some(rob)) = (
-            self.marker(0),
-            self.base
-                .filtered()
-                .copied()
-                .filter(|_| self.marker(1).is_some()),
-        ) {
+        if let (Some(tool), Some(rob)) = (self.marker(0), self.cam_t_rob()) {
             let pose = Transform::<Cam, Rob>::from_isometry(rob).inverse()
                 * Transform::<Cam, Tool>::from_isometry(tool)
                 * self.setup.tool_t_tcp;
@@ -265,10 +270,15 @@ impl ControlLoop {
         Some(p)
     }
 
+    /// The filtered `cam_T_rob`, while the newest frame saw the base marker.
+    fn cam_t_rob(&self) -> Option<Isometry3<f64>> {
+        self.marker(1)?;
+        self.base.filtered().copied()
+    }
+
     /// `rob_T_img` by eq. 6's chain with the filtered patient pose.
     fn rob_t_img(&self) -> Option<Isometry3<f64>> {
-        self.marker(1)?;
-        let rob = *self.base.filtered()?;
+        let rob = self.cam_t_rob()?;
         let pat = *self.patient.filtered()?;
         Some(rob.inverse() * pat * self.setup.pat_t_img.isometry())
     }
@@ -298,6 +308,37 @@ impl ControlLoop {
         })
     }
 
+    /// The desired pose's change since the last cycle, `[mm; rad]` in `rob` (zero without
+    /// feed-forward or a previous desired pose).
+    fn feed_forward(&self, desired: &Isometry3<f64>) -> nalgebra::Vector6<f64> {
+        match self.last_desired.filter(|_| self.config.feed_forward) {
+            Some(p) => {
+                let d = desired.translation.vector - p.translation.vector;
+                let w = (desired.rotation * p.rotation.inverse()).scaled_axis();
+                nalgebra::Vector6::new(d.x, d.y, d.z, w.x, w.y, w.z)
+            }
+            None => nalgebra::Vector6::zeros(),
+        }
+    }
+
+    /// Records this cycle's offset from the desired pose at `depth_mm`; whether the mean of
+    /// the last `align_cycles` offsets is within the tolerance.
+    fn on_desired(&mut self, actual: Option<&Isometry3<f64>>, depth_mm: f64) -> bool {
+        let n = self.config.align_cycles.max(1) as usize;
+        match actual.zip(self.desired(depth_mm)) {
+            Some((a, d)) => {
+                self.offsets
+                    .push_back(d.translation.vector - a.translation.vector);
+                if self.offsets.len() > n {
+                    self.offsets.pop_front();
+                }
+            }
+            None => self.offsets.clear(),
+        }
+        let mean = self.offsets.iter().sum::<Vector3<f64>>() / n as f64;
+        self.offsets.len() == n && mean.norm() < self.config.align_tolerance_mm
+    }
+
     /// The depth the procedure asks for this cycle, and the procedure's events it implies.
     fn advance_procedure(
         &mut self,
@@ -305,16 +346,11 @@ impl ControlLoop {
         actual: Option<&Isometry3<f64>>,
         desired_at: f64,
     ) -> f64 {
+        let close = self.on_desired(actual, desired_at);
         let (now, cfg) = (inputs.now, &self.config);
-        let close = actual.zip(self.desired(desired_at)).is_some_and(|(a, d)| {
-            (a.translation.vector - d.translation.vector).norm() < cfg.align_tolerance_mm
-        });
         match self.procedure.state() {
-            State::Calibrated => {
-                self.aligned_for = if close { self.aligned_for + 1 } else { 0 };
-                if self.aligned_for >= cfg.align_cycles {
-                    let _ = self.procedure.handle(now, Event::Aligned);
-                }
+            State::Calibrated if close => {
+                let _ = self.procedure.handle(now, Event::Aligned);
             }
             State::Aligned if inputs.spindle_at_speed && inputs.hmi.held => {
                 let _ = self.procedure.handle(now, Event::StartDrilling);
@@ -377,12 +413,16 @@ impl ControlLoop {
             State::Calibrated | State::Aligned | State::Drilling | State::Retracting
         );
         let increment = match (actual, desired, moving) {
-            (Some(a), Some(d), true) => to_base(
-                &self.controller.step(&d, &a, dt),
-                self.setup.rob_t_base.isometry(),
-            ),
+            (Some(a), Some(d), true) => {
+                let ff = self.feed_forward(&d);
+                to_base(
+                    &self.controller.step_with(&d, &a, &ff, dt),
+                    self.setup.rob_t_base.isometry(),
+                )
+            }
             _ => nalgebra::Vector6::zeros(),
         };
+        self.last_desired = desired;
         let evidence = self.evidence(inputs, actual.as_ref(), increment);
         let decision = self.supervisor.check(&evidence);
         if let Decision::Hold(reason) = decision

@@ -378,9 +378,9 @@ pub(super) fn write_json(path: &Path, v: &Value) -> anyhow::Result<()> {
 
 pub(super) fn label(p: Pipeline) -> &'static str {
     match p {
-        Pipeline::Paper => "paper",
-        Pipeline::Improved => "improved",
-        Pipeline::Fusion(_) => "fusion components",
+        Pipeline::PAPER => "paper",
+        Pipeline::IMPROVED => "improved",
+        _ => "components",
     }
 }
 
@@ -418,8 +418,8 @@ fn fusion_figures(systems: &[SystemConfig], seed: u64, out: &Path) -> anyhow::Re
 pub fn run(args: Args) -> anyhow::Result<()> {
     fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let pipeline = match args.pipeline {
-        PipelineArg::Paper => Pipeline::Paper,
-        PipelineArg::Improved => Pipeline::Improved,
+        PipelineArg::Paper => Pipeline::PAPER,
+        PipelineArg::Improved => Pipeline::IMPROVED,
     };
     let opts = RunOptions {
         wire: if args.realtime {

@@ -50,27 +50,50 @@ fn lateral_stats(
     Ok([stats(&r.top, "top")?, stats(&r.bottom, "bottom")?])
 }
 
-/// The fusion's improvements, each alone on top of the paper's filter.
-const COMPONENTS: [(&str, Components); 3] = [
+/// Our pipeline's improvements, each alone on top of the paper's pipeline.
+const COMPONENTS: [(&str, Pipeline); 5] = [
     (
-        "timestamped-lag",
-        Components {
-            timestamped_lag: true,
-            ..Components::PAPER
+        "fusion: timestamped-lag",
+        Pipeline {
+            fusion: Components {
+                timestamped_lag: true,
+                ..Components::PAPER
+            },
+            ..Pipeline::PAPER
         },
     ),
     (
-        "encoder-propagation",
-        Components {
-            encoder_propagation: true,
-            ..Components::PAPER
+        "fusion: encoder-propagation",
+        Pipeline {
+            fusion: Components {
+                encoder_propagation: true,
+                ..Components::PAPER
+            },
+            ..Pipeline::PAPER
         },
     ),
     (
-        "quaternion-orientation",
-        Components {
-            quaternion_orientation: true,
-            ..Components::PAPER
+        "fusion: quaternion-orientation",
+        Pipeline {
+            fusion: Components {
+                quaternion_orientation: true,
+                ..Components::PAPER
+            },
+            ..Pipeline::PAPER
+        },
+    ),
+    (
+        "calibration: refined hand-eye",
+        Pipeline {
+            refined_hand_eye: true,
+            ..Pipeline::PAPER
+        },
+    ),
+    (
+        "control: feed-forward",
+        Pipeline {
+            feed_forward: true,
+            ..Pipeline::PAPER
         },
     ),
 ];
@@ -83,34 +106,33 @@ pub(super) fn compare(
     opts: &RunOptions,
     rows: &[SystemRows],
 ) -> anyhow::Result<String> {
-    let other_pipeline = match opts.pipeline {
-        Pipeline::Paper => Pipeline::Improved,
-        _ => Pipeline::Paper,
+    let other_pipeline = if opts.pipeline == Pipeline::PAPER {
+        Pipeline::IMPROVED
+    } else {
+        Pipeline::PAPER
     };
     let other_opts = RunOptions {
         pipeline: other_pipeline,
         ..*opts
     };
     let other = run_systems(systems, args, &other_opts, None)?;
-    let (paper, improved) = match opts.pipeline {
-        Pipeline::Paper => (rows, other.as_slice()),
-        _ => (other.as_slice(), rows),
+    let (paper, improved) = if opts.pipeline == Pipeline::PAPER {
+        (rows, other.as_slice())
+    } else {
+        (other.as_slice(), rows)
     };
-    for (p, r) in [(Pipeline::Paper, paper), (Pipeline::Improved, improved)] {
+    for (p, r) in [(Pipeline::PAPER, paper), (Pipeline::IMPROVED, improved)] {
         let path = args.out.join(format!("report-{}.json", label(p)));
         write_json(&path, &report_json(r, args.seed, label(p)))?;
     }
     let mut md = String::from(
-        "## The paper's pipeline against ours (`--compare`)\n\nSame seed, same simulated systems; mean + radius is the paper's (mean + 3.29 sd major), mm. A component's share is how much of the paper-to-ours improvement it gives alone.\n\n| system, face | paper | improved | ratio | timestamped-lag alone (share) | encoder-propagation alone (share) | quaternion-orientation alone (share) |\n|---|---|---|---|---|---|---|\n",
+        "## The paper's pipeline against ours (`--compare`)\n\nSame seed, same simulated systems; mean + radius is the paper's (mean + 3.29 sd major), mm. Each of our components alone on the paper's pipeline, with its share: how much of the paper-to-ours change it gives alone.\n\n| system, face | paper | improved | ratio | fusion: timestamped-lag | fusion: encoder-propagation | fusion: quaternion-orientation | calibration: refined hand-eye | control: feed-forward |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut out = serde_json::Map::new();
     for ((cfg, p), i) in systems.iter().zip(paper).zip(improved) {
         let mut alone = Vec::new();
-        for (name, c) in COMPONENTS {
-            let o = RunOptions {
-                pipeline: Pipeline::Fusion(c),
-                ..*opts
-            };
+        for (name, pipeline) in COMPONENTS {
+            let o = RunOptions { pipeline, ..*opts };
             alone.push((name, lateral_stats(cfg, args, &o, name)?));
         }
         let mut sys = serde_json::Map::new();
