@@ -229,6 +229,7 @@ fn markdown(rows: &[SystemRows], seed: u64, pipeline: &str) -> String {
     );
     md.push_str(&table(rows));
     md.push_str("\nThe \"99.9% radius\" is the paper's convention (3.29 x the major-axis sd); report.json also gives the true 2-D ellipse (3.717 sd).\n\n");
+    md.push_str("Why ours differ from the paper's: the simulated error sources come from data sheets (tracker accuracy as a smooth bias field plus jitter, robot build errors and repeatability, pointer seating), not from the paper's results, and the phantoms' hole-to-hole effects (plaster and filler, drill bending) are not modelled; so the spread is smaller and the mean is the tracker's bias at the block, carried through registration and calibration. `--budget` attributes the error to its sources.\n\n");
     for r in rows {
         if let Some(a) = &r.absolute {
             let _ = writeln!(

@@ -50,6 +50,9 @@ fn lateral_stats(
     Ok([stats(&r.top, "top")?, stats(&r.bottom, "bottom")?])
 }
 
+/// Below this difference between the two pipelines (mm), shares are not given.
+const MEANINGFUL_MM: f64 = 0.01;
+
 /// Our pipeline's improvements, each alone on top of the paper's pipeline.
 const COMPONENTS: [(&str, Pipeline); 5] = [
     (
@@ -126,7 +129,7 @@ pub(super) fn compare(
         write_json(&path, &report_json(r, args.seed, label(p)))?;
     }
     let mut md = String::from(
-        "## The paper's pipeline against ours (`--compare`)\n\nSame seed, same simulated systems; mean + radius is the paper's (mean + 3.29 sd major), mm. Each of our components alone on the paper's pipeline, with its share: how much of the paper-to-ours change it gives alone.\n\n| system, face | paper | improved | ratio | fusion: timestamped-lag | fusion: encoder-propagation | fusion: quaternion-orientation | calibration: refined hand-eye | control: feed-forward |\n|---|---|---|---|---|---|---|---|---|\n",
+        "## The paper's pipeline against ours (`--compare`)\n\nSame seed, same simulated systems; mean + radius is the paper's (mean + 3.29 sd major), mm. Each of our components alone on the paper's pipeline: its mean + radius, its change against the paper's, and (where the two pipelines differ by 0.01 mm or more) its share of the paper-to-ours change.\n\n| system, face | paper | improved | ratio | fusion: timestamped-lag | fusion: encoder-propagation | fusion: quaternion-orientation | calibration: refined hand-eye | control: feed-forward |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut out = serde_json::Map::new();
     for ((cfg, p), i) in systems.iter().zip(paper).zip(improved) {
@@ -138,7 +141,8 @@ pub(super) fn compare(
         let mut sys = serde_json::Map::new();
         for (k, ((face, ps), (_, is))) in faces(p).into_iter().zip(faces(i)).enumerate() {
             let (a, b) = (ps.mean_plus_radius_paper_mm, is.mean_plus_radius_paper_mm);
-            let share = |m: f64| (a - m) / (a - b);
+            // A share of a difference within the runs' noise means nothing: none then.
+            let share = |m: f64| Some((a - m) / (a - b)).filter(|_| (a - b).abs() >= MEANINGFUL_MM);
             let _ = write!(
                 md,
                 "| {}, {face} | {a:.3} | {b:.3} | {:.2} |",
@@ -148,7 +152,10 @@ pub(super) fn compare(
             let mut comps = serde_json::Map::new();
             for (name, st) in &alone {
                 let m = st[k].mean_plus_radius_paper_mm;
-                let _ = write!(md, " {m:.3} ({:.0} %) |", 100.0 * share(m));
+                let _ = match share(m) {
+                    Some(f) => write!(md, " {m:.3} ({:+.3}, {:.0} %) |", m - a, 100.0 * f),
+                    None => write!(md, " {m:.3} ({:+.3}) |", m - a),
+                };
                 comps.insert(
                     (*name).into(),
                     json!({"alone": face_json(&st[k]), "share": share(m)}),
@@ -166,7 +173,7 @@ pub(super) fn compare(
         &args.out.join("comparison.json"),
         &json!({"seed": args.seed, "systems": out}),
     )?;
-    md.push_str("\nShares need not add up to 100 %: the components interact, and a share is noisy where the two pipelines are close.\n\n");
+    md.push_str("\nShares need not add up to 100 %: the components interact, and any difference of a few hundredths of a millimetre is within what another seed changes.\n\n");
     Ok(md)
 }
 
