@@ -10,6 +10,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use otodrill_protocols::igtl::{Body, DecoderConfig, StreamDecoder};
+use serde_json::Value;
 
 /// A free UDP port on loopback (bound, read, released).
 fn free_udp_port() -> u16 {
@@ -208,4 +209,61 @@ fn sim_world_hosts_the_robot_and_tracker_on_one_world() {
     let m = &out["measured_offset_mm"];
     assert!((m[0].as_f64().unwrap() - 2.0).abs() < 0.05, "{m}");
     let _ = world.kill();
+}
+
+/// `track --record DIR` keeps every valid pose of each tool as the pose list `calibrate` reads.
+#[test]
+fn track_records_each_tool_as_a_pose_list() {
+    let udp = free_udp_port();
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec");
+    let mut track = spawn(&[
+        "track",
+        "--tracker",
+        &format!("dtrack://127.0.0.1:{udp}"),
+        "--igtl-port",
+        "0",
+        "--system",
+        "hannover",
+        "--duration-s",
+        "3",
+        "--table-interval-s",
+        "0",
+        "--record",
+        rec.to_str().unwrap(),
+    ]);
+    ready_line(&mut track);
+    let mut sim = spawn(&[
+        "sim",
+        "tracker",
+        "dtrack",
+        "--system",
+        "hannover",
+        "--target",
+        &format!("127.0.0.1:{udp}"),
+        "--duration-s",
+        "4",
+    ]);
+    ready_line(&mut sim);
+    let out = track.wait_with_output().unwrap();
+    let _ = sim.kill();
+    assert!(out.status.success());
+    let summary: Value = serde_json::from_slice(&out.stdout)
+        .ok()
+        .or_else(|| {
+            let text = String::from_utf8_lossy(&out.stdout);
+            text.lines()
+                .last()
+                .and_then(|l| serde_json::from_str(l).ok())
+        })
+        .expect("a JSON summary");
+    let counts = summary["recorded_poses"]
+        .as_object()
+        .expect("recorded poses");
+    assert!(counts.contains_key("Drill"), "{summary}");
+    let poses = otodrill_formats::poses::read_poses(&rec.join("Drill.csv")).unwrap();
+    assert_eq!(poses.len() as u64, counts["Drill"].as_u64().unwrap());
+    // 25 Hz for about two seconds, timed, in time order.
+    assert!(poses.len() > 30, "{} poses", poses.len());
+    assert!(poses.windows(2).all(|w| w[0].t_s < w[1].t_s));
 }

@@ -18,7 +18,7 @@
 
 use std::collections::BTreeMap;
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::Context;
@@ -27,6 +27,7 @@ use otodrill_drivers::dtrack::{DtrackConfig, DtrackTracker};
 use otodrill_drivers::igtl::{IgtlServer, ServerConfig, status_message};
 use otodrill_drivers::ndi::{FaultLog, NdiConfig, NdiTracker, RomTool};
 use otodrill_drivers::url::DeviceUrl;
+use otodrill_formats::poses::{CsvLayout, TimedPose, write_poses};
 use otodrill_protocols::igtl::{Body, Message, StatusCode, Timestamp, TransformBody};
 
 #[derive(clap::Args)]
@@ -63,6 +64,34 @@ pub struct Args {
     /// Seconds between live-table updates on stderr (0: no table).
     #[arg(long, default_value_t = 0.5)]
     table_interval_s: f64,
+    /// Also record every valid pose into DIR, one `<Tool>.csv` per tool (`t_s, x, y, z, q0, qx,
+    /// qy, qz`, time since the start), written at the end: the pose lists `calibrate` reads.
+    #[arg(long)]
+    record: Option<PathBuf>,
+}
+
+/// `--record`: the valid poses of each tool, by the tool's tracker name.
+#[derive(Default)]
+struct Recording(BTreeMap<String, Vec<TimedPose>>);
+
+impl Recording {
+    fn add(&mut self, tool: &str, at: TimeUs, pose: &nalgebra::Isometry3<f64>) {
+        self.0
+            .entry(tool.to_string())
+            .or_default()
+            .push(TimedPose::new(Some(at.as_secs_f64()), *pose));
+    }
+
+    /// Writes one CSV per tool into `dir`; the number of poses of each.
+    fn write(&self, dir: &Path) -> anyhow::Result<BTreeMap<String, usize>> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let mut counts = BTreeMap::new();
+        for (tool, poses) in &self.0 {
+            write_poses(&dir.join(format!("{tool}.csv")), poses, CsvLayout::Pose7)?;
+            counts.insert(tool.clone(), poses.len());
+        }
+        Ok(counts)
+    }
 }
 
 /// Reads a names file: a flat JSON object or TOML table of strings.
@@ -273,6 +302,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut lost = false;
     let mut last_table = Instant::now();
     let mut last_error: Option<String> = None;
+    let mut recording = Recording::default();
     while until.is_none_or(|d| start.elapsed() < d) {
         let now = TimeUs(start.elapsed().as_micros() as i64);
         let stamp = |t: TimeUs| Timestamp::from_secs_f64(unix_start + t.as_secs_f64());
@@ -303,6 +333,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     let status = m.pose.status();
                     let ts = stamp(m.pose.measured_at());
                     if let Some(pose) = m.pose.value() {
+                        recording.add(&tool, m.pose.measured_at(), pose.isometry());
                         let msg = Message::new(
                             &device,
                             ts,
@@ -388,6 +419,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let _ = t.stop();
     }
     let faults: BTreeMap<&str, u64> = tracker.faults().counts().into_iter().collect();
+    let recorded = match &args.record {
+        Some(dir) => Some(recording.write(dir)?),
+        None => None,
+    };
     let tools: Vec<_> = rows
         .iter()
         .map(|(id, r)| {
@@ -407,6 +442,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             "tracker_faults": faults,
             "igtl_messages_sent": server.sent(),
             "last_error": last_error,
+            "recorded_poses": recorded,
         })
     );
     Ok(())
