@@ -97,3 +97,22 @@ fn turning_commands_turn_the_robot_by_what_they_say() {
         );
     }
 }
+
+/// Paced, the loopback link keeps the wall clock with virtual time (`demo --realtime`).
+#[test]
+fn a_paced_link_takes_the_cycles_real_time() {
+    let cfg = SystemConfig::from_embedded("hannover").unwrap().unwrap();
+    let world = SharedWorld::new(World::from_system(&cfg, 1).unwrap());
+    let mut link = Loopback::start(&cfg, world.clone()).unwrap().paced();
+    let cycle_us = (cfg.robot.cycle_ms * 1e3) as i64;
+    let mut t = world.lock().now();
+    let start = std::time::Instant::now();
+    for _ in 0..25 {
+        t = TimeUs(t.0 + cycle_us);
+        assert!(link.exchange(t, WireFaults::default()).robot.is_some());
+        link.send(t, &RobotCommand::Hold, false);
+    }
+    let wall = start.elapsed().as_secs_f64();
+    // 25 cycles of 12 ms: 0.3 s, never faster.
+    assert!((0.29..2.0).contains(&wall), "{wall} s");
+}
