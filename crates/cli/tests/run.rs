@@ -9,8 +9,10 @@
 //! (as a CT's origin lies anywhere); `otodrill register` computes the registration from five
 //! fiducials given in both frames, with a predicted TRE at the plan's target. The calibration
 //! JSON holds the world's true `tool_T_tcp` and `rob_T_base` with zero residuals, in the
-//! shapes `calibrate two-bit` and `calibrate hand-eye` print. The plan's standoff lies 1 mm
-//! ahead of the drill's true tip along its axis, so the loop has a short move to align.
+//! shapes `calibrate two-bit` and `calibrate hand-eye` print; without the latter, `run`
+//! calibrates the robot base itself (turning the simulated robot) and is checked against the
+//! truth. The plan's standoff lies 1 mm ahead of the drill's true tip along its axis, so the
+//! loop has a short move to align.
 
 mod common;
 use common::*;
@@ -85,6 +87,8 @@ struct Files {
     plan: PathBuf,
     registration: PathBuf,
     calibration: PathBuf,
+    /// The drill's calibration alone (no `rob_T_base`: `run` calibrates the base itself).
+    drill_calibration: PathBuf,
 }
 
 fn files() -> Files {
@@ -142,20 +146,23 @@ fn files() -> Files {
     ]);
     let registration = write(&dir, "registration.json", &reg.to_string());
     let scene = world.scene();
+    let drill = json!({
+        "tool_T_tcp": json!(Transform::<Tool, Tcp>::from_isometry(scene.tool_t_tcp).to_rows()),
+        "length_check_mm": 0.0,
+    });
     let cal = json!([
-        {
-            "tool_T_tcp": json!(Transform::<Tool, Tcp>::from_isometry(scene.tool_t_tcp).to_rows()),
-            "length_check_mm": 0.0,
-        },
+        drill,
         { "rob_T_base": rows(&scene.rob_t_base), "translation_residual_mm": 0.0 },
     ]);
     let calibration = write(&dir, "calibration.json", &cal.to_string());
+    let drill_calibration = write(&dir, "drill.json", &drill.to_string());
     Files {
         _dir: d,
         dir,
         plan,
         registration,
         calibration,
+        drill_calibration,
     }
 }
 
@@ -174,8 +181,15 @@ fn ports() -> Ports {
     }
 }
 
-/// Starts `otodrill run` (it binds and waits for the robot), then the simulated world.
-fn start(f: &Files, p: &Ports, duration_s: &str, record: &Path) -> (Child, Child) {
+/// Starts `otodrill run` with `calibration` (it binds and waits for the robot), then the
+/// simulated world (which runs until the test stops it).
+fn start(
+    f: &Files,
+    calibration: &Path,
+    p: &Ports,
+    duration_s: &str,
+    record: &Path,
+) -> (Child, Child) {
     let args: Vec<String> = [
         "run",
         "--system",
@@ -187,7 +201,7 @@ fn start(f: &Files, p: &Ports, duration_s: &str, record: &Path) -> (Child, Child
         "--registration",
         s(&f.registration),
         "--calibration",
-        s(&f.calibration),
+        s(calibration),
         "--robot",
         &format!("kuka-rsi://127.0.0.1:{}", p.robot),
         "--tracker",
@@ -222,7 +236,7 @@ fn start(f: &Files, p: &Ports, duration_s: &str, record: &Path) -> (Child, Child
         "--tracker",
         &format!("127.0.0.1:{}", p.tracker),
         "--duration-s",
-        "15",
+        "60",
     ]
     .iter()
     .map(|a| a.to_string())
@@ -288,7 +302,7 @@ fn run_drives_the_simulated_kuka_in_real_time_records_and_streams() {
     let f = files();
     let p = ports();
     let record = f.dir.join("run.mcap");
-    let (mut run, sim) = start(&f, &p, "4", &record);
+    let (mut run, sim) = start(&f, &f.calibration, &p, "4", &record);
     let devices = igtl_devices(p.igtl, &mut run);
     let out = summary_of(run);
     let sim_err = stop(sim);
@@ -315,12 +329,69 @@ fn run_drives_the_simulated_kuka_in_real_time_records_and_streams() {
 }
 
 #[test]
+fn without_rob_t_base_run_calibrates_the_robot_base_itself_then_drills() {
+    let _one = one_at_a_time();
+    let f = files();
+    let p = ports();
+    let record = f.dir.join("calibrated.mcap");
+    let t0 = Instant::now();
+    let (run, sim) = start(&f, &f.drill_calibration, &p, "4", &record);
+    let out = summary_of(run);
+    let took = t0.elapsed();
+    let sim_err = stop(sim);
+    let base = &out["rob_T_base"];
+    eprintln!("rob_T_base: {base:#}; the run took {took:?}");
+    assert_eq!(base["calibrated_here"], true, "{out:#}");
+    assert_eq!(base["poses"], 6, "{out:#}");
+    // The loop residual of poses recorded at rest is the tracked drill pose's noise (about
+    // 0.07 mm here); 0.3 mm, about one marker's 3-D noise (0.26 mm RMS), would mean samples
+    // that disagree beyond it (recorded while moving, or mispaired), and lies well inside the
+    // gate (2 mm).
+    let residual = base["translation_residual_mm"].as_f64().unwrap();
+    assert!(residual < 0.3, "hand-eye residual {residual} mm: {out:#}");
+    let rows: [[f64; 4]; 4] = serde_json::from_value(base["matrix"].clone()).unwrap();
+    let found = Transform::<Rob, Base>::from_rows(&rows).unwrap();
+    let world = World::from_system(&SystemConfig::load("hannover").unwrap(), 1).unwrap();
+    let truth = Transform::<Rob, Base>::from_isometry(world.scene().rob_t_base);
+    // Against the truth: the loop turns its corrections into the robot's base by rob_T_base's
+    // rotation, which turns from 5-degree rotations to within 2 degrees (3 % of a step);
+    // its translation (a few mm off: the nominal kinematics' error over small turns) only
+    // shifts the fusion's encoder offset, which the filter estimates.
+    let error = truth.inverse() * found;
+    let error_deg = error.rotation().angle().to_degrees();
+    eprintln!(
+        "rob_T_base error: {error_deg:.3} deg, {:.3} mm",
+        error.translation_mm().norm()
+    );
+    assert!(
+        error_deg < 2.0,
+        "rob_T_base {error_deg} degrees off: {out:#}"
+    );
+    assert!(out["stopped_by"].is_null(), "{out:#}\n{sim_err}");
+    assert_eq!(out["link"]["missed_handshakes"], 0, "{out:#}");
+    let drilling = out["transitions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|t| t["to"] == "drilling")
+        .unwrap_or_else(|| panic!("it never drilled: {out:#}"));
+    assert!(
+        drilling["at_s"].as_f64().unwrap() < 2.0,
+        "two seconds of drilling: {out:#}"
+    );
+    assert!(step_commands(&record) > 10, "{out:#}");
+    let replay = ok_json(&["replay", s(&record)]);
+    assert_eq!(replay["identical"], true, "{replay:#}");
+    assert_eq!(replay["cycles"], out["cycles"]);
+}
+
+#[test]
 fn killing_the_simulators_stops_the_run_on_the_robot_link() {
     let _one = one_at_a_time();
     let f = files();
     let p = ports();
     let record = f.dir.join("killed.mcap");
-    let (run, sim) = start(&f, &p, "10", &record);
+    let (run, sim) = start(&f, &f.calibration, &p, "10", &record);
     // The handshake, the 1 s static recording, and a second of the loop.
     std::thread::sleep(Duration::from_millis(2_500));
     let _ = stop(sim);

@@ -211,6 +211,22 @@ pub fn calibrate_detent(
     Ok(cal::detent(&sessions[0], &sessions[1])?)
 }
 
+/// The end effector's orientations of the hand-eye calibration: rotation vectors (rad, BASE)
+/// of the TCP from where it started, the first the start itself. They turn about different
+/// axes (the solver needs two or more rotation axes; sec. 4.3) and by at most 0.2 rad, so the
+/// markers stay in view. `otodrill run` calibrates the robot base with the first of them,
+/// scaled down to keep the motion short.
+pub const HAND_EYE_TURNS_RAD: [[f64; 3]; 8] = [
+    [0.0, 0.0, 0.0],
+    [0.15, 0.0, 0.0],
+    [0.0, 0.15, 0.0],
+    [0.0, 0.0, 0.2],
+    [-0.1, 0.1, 0.1],
+    [0.1, 0.1, -0.15],
+    [0.0, -0.12, 0.1],
+    [-0.08, -0.08, -0.08],
+];
+
 /// Moves the robot open loop by `increment` (BASE, about the TCP) at its step limits.
 fn move_by(world: &mut World, increment: &Vector6<f64>, step_mm: f64, step_rad: f64) {
     let n = (increment.fixed_rows::<3>(0).norm() / step_mm)
@@ -235,19 +251,9 @@ pub fn calibrate_hand_eye(
     step_rad: f64,
     options: &HandEyeOptions,
 ) -> Result<cal::HandEyeResult, ProcedureError> {
-    let turns = [
-        [0.0, 0.0, 0.0],
-        [0.15, 0.0, 0.0],
-        [0.0, 0.15, 0.0],
-        [0.0, 0.0, 0.2],
-        [-0.1, 0.1, 0.1],
-        [0.1, 0.1, -0.15],
-        [0.0, -0.12, 0.1],
-        [-0.08, -0.08, -0.08],
-    ];
     let (mut robot, mut tool, mut rob) = (Vec::new(), Vec::new(), Vec::new());
     let mut at = Vector3::zeros();
-    for t in turns {
+    for t in HAND_EYE_TURNS_RAD {
         let goal = Vector3::from(t);
         let d = goal - at;
         at = goal;

@@ -3,15 +3,17 @@
 //! recorded to MCAP, optionally streamed to 3D Slicer over OpenIGTLink. See docs/run.md.
 //!
 //! Setup, in order: the devices connect, the robot's first message arrives (the robot holds),
-//! the tracker is recorded still for `--static-s` (the fusion's R, and the drill's roll about
-//! its axis), then the loop runs from time zero until the procedure is done or faulted, or
-//! `--duration-s`, or the operator quits; the robot is then told to stop.
+//! the robot base is calibrated by turning the TCP through a few poses unless the calibration
+//! files give `rob_T_base`, the tracker is recorded still for `--static-s` (the fusion's R, and
+//! the drill's roll about its axis), then the loop runs from time zero until the procedure is
+//! done or faulted, or `--duration-s`, or the operator quits; the robot is then told to stop.
 
 use std::path::{Path, PathBuf};
-use std::time::{Duration, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, bail};
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+use otodrill_algorithms::calibration::{self as cal, HandEyeOptions, pair_by_time};
 use otodrill_algorithms::kalman::Components;
 use otodrill_algorithms::trajectory::Channel;
 use otodrill_devices::{MarkerId, RobotCommand, TimeUs, Tracker, TrackerFrame};
@@ -21,19 +23,20 @@ use otodrill_drivers::melfa::{MelfaConfig, MelfaDriver};
 use otodrill_drivers::ndi::{NdiConfig, NdiTracker, RomTool};
 use otodrill_drivers::rsi::{RsiConfig, RsiServer};
 use otodrill_drivers::url::DeviceUrl;
+use otodrill_experiments::procedures::HAND_EYE_TURNS_RAD;
 use otodrill_formats::markups::{Trajectory, read_plan};
 use otodrill_formats::system::{
     CorrectionMode, RobotKind, SystemConfig, ToolRole, TrackerId, TrackerKind,
 };
 use otodrill_geometry::Transform;
-use otodrill_geometry::frames::{Base, Img, Pat, Rob, Tcp, Tool};
+use otodrill_geometry::frames::{Base, Cam, Ee, Img, Pat, Rob, Tcp, Tool};
 use otodrill_protocols::igtl::{Body, Message, PointRecord, Timestamp, TransformBody};
 use otodrill_protocols::rsi::CorrectionMode as RsiMode;
 use otodrill_runtime::cycle::{ControlLoop, Setup};
 use otodrill_runtime::hmi::{HmiInput, KeyboardConfig, Operator};
 use otodrill_runtime::link::{Link, Tap, WireFaults};
 use otodrill_runtime::procedure::{Event, Procedure, QualityGates};
-use otodrill_runtime::realtime::{Realtime, RealtimeRobot, Spindle};
+use otodrill_runtime::realtime::{AtRest, Realtime, RealtimeRobot, Spindle, StepLimits};
 use otodrill_runtime::record::Recorder;
 use otodrill_runtime::terminal::TerminalOperator;
 use otodrill_runtime::virtual_time::{
@@ -48,6 +51,19 @@ use crate::output;
 /// How often the plan is sent again to OpenIGTLink clients, µs.
 const PLAN_PERIOD_US: i64 = 1_000_000;
 
+/// The robot base's calibration turns the TCP through the first this many of the experiments'
+/// hand-eye orientations ([`HAND_EYE_TURNS_RAD`]: the start and turns about x, y, z and two
+/// oblique axes)...
+const BASE_POSES: usize = 6;
+/// ...scaled to turns of 5 to 7 degrees, which the solver resolves well above the tracker's
+/// noise: 45 degrees of motion in all, about 12 s with the rests at Hannover's step limit
+/// (4.2 degrees/s).
+const BASE_TURN_SCALE: f64 = 0.6;
+/// Tracker frames kept at each pose of the base's calibration.
+const BASE_FRAMES_PER_POSE: usize = 4;
+/// How long the robot may take to come to rest, and the tracker to deliver those frames.
+const BASE_REST_TIMEOUT: Duration = Duration::from_secs(3);
+
 #[derive(clap::Args)]
 #[command(after_help = "\
 --registration: the JSON `otodrill register --fixed IMAGE_POINTS --moving PATIENT_POINTS \
@@ -55,8 +71,12 @@ const PLAN_PERIOD_US: i64 = 1_000_000;
 predicted_tre_rms_mm). --calibration: the JSON of `otodrill calibrate two-bit` or `detent` \
 (tool_T_tcp) and of `otodrill calibrate hand-eye --base-marker ...` (rob_T_base), as two \
 --calibration files, or one file holding one object with both outputs' keys or an array of \
-the two outputs. Registration and calibration are not run by this command: each missing file is \
-an error that names the command producing it.
+the two outputs. Without rob_T_base, run calibrates the robot base itself once the robot answers: \
+it turns the drill about its tip through 6 orientations (up to 7 degrees, at the system's step \
+limits; about 12 s on Hannover), records the robot's poses and the drill and base markers at \
+rest, solves hand-eye and gates the residual (2 mm); the summary's rob_T_base says so. Keep the \
+drill clear of the patient and both markers in view. The registration and tool_T_tcp need a \
+pointer and are not made here: a missing one is an error that names the command producing it.
 
 --operator script:SPEED_MM_S holds the hold-to-run control from the start at that speed; \
 --operator keyboard reads the terminal (j/down advance, k/up back, held keys repeat; +/- speed; \
@@ -222,12 +242,31 @@ fn read_registration(path: Option<&Path>) -> anyhow::Result<Registration> {
     })
 }
 
-/// What the calibrations established.
+/// What the calibration files established.
 struct Calibration {
     tool_t_tcp: Transform<Tool, Tcp>,
     tool_rms_mm: f64,
+    /// `None`: `run` calibrates the base itself.
+    base: Option<BaseCalibration>,
+}
+
+/// The robot base's calibration, from a file or made here.
+#[derive(Debug, Clone)]
+struct BaseCalibration {
     rob_t_base: Transform<Rob, Base>,
-    hand_eye_residual_mm: f64,
+    /// The hand-eye loop's RMS translation residual, mm (the gated number).
+    residual_mm: f64,
+    /// How `run` measured it, when it did.
+    measured: Option<Measured>,
+}
+
+/// How `run` calibrated the robot base.
+#[derive(Debug, Clone, Copy)]
+struct Measured {
+    rotation_residual_deg: f64,
+    poses: usize,
+    samples: usize,
+    seconds: f64,
 }
 
 /// The calibration outputs in `v`: one object, or an array of them.
@@ -259,14 +298,15 @@ fn drill_calibration(
 }
 
 /// The base marker's calibration in `v`, if it has one.
-fn base_calibration(v: &Value, path: &Path) -> anyhow::Result<Option<(Transform<Rob, Base>, f64)>> {
+fn base_calibration(v: &Value, path: &Path) -> anyhow::Result<Option<BaseCalibration>> {
     if v.get("rob_T_base").is_none() {
         return Ok(None);
     }
-    Ok(Some((
-        matrix(v, "rob_T_base", path)?,
-        number(v, "translation_residual_mm", path)?,
-    )))
+    Ok(Some(BaseCalibration {
+        rob_t_base: matrix(v, "rob_T_base", path)?,
+        residual_mm: number(v, "translation_residual_mm", path)?,
+        measured: None,
+    }))
 }
 
 /// Sets `slot` once; a second value is an error.
@@ -293,17 +333,10 @@ fn read_calibration(paths: &[PathBuf]) -> anyhow::Result<Calibration> {
              with --calibration"
         );
     };
-    let Some((rob_t_base, hand_eye_residual_mm)) = base else {
-        bail!(
-            "no rob_T_base: run `otodrill calibrate hand-eye --base-marker ...` and pass its \
-             output with --calibration"
-        );
-    };
     Ok(Calibration {
         tool_t_tcp,
         tool_rms_mm,
-        rob_t_base,
-        hand_eye_residual_mm,
+        base,
     })
 }
 
@@ -458,8 +491,125 @@ fn marker_pose(frame: &TrackerFrame, id: &MarkerId) -> Option<Isometry3<f64>> {
         .map(|p| *p.isometry())
 }
 
-/// The procedure past its gates, from the files' numbers.
-fn procedure(reg: &Registration, cal: &Calibration) -> anyhow::Result<Procedure> {
+/// The system file's step limits, per loop cycle.
+fn step_limits(cfg: &SystemConfig) -> StepLimits {
+    StepLimits {
+        max_step_mm: cfg.robot.max_step_mm,
+        max_step_rad: cfg.robot.max_step_deg.to_radians(),
+        cycle: Duration::from_secs_f64(cfg.robot.cycle_ms * 1e-3),
+    }
+}
+
+/// The hand-eye samples of the base's calibration: the robot's `base_T_ee` with the drill's
+/// and the base's markers seen at the same time.
+#[derive(Default)]
+struct HandEyeSamples {
+    robot: Vec<Transform<Base, Ee>>,
+    tool: Vec<Transform<Cam, Tool>>,
+    base: Vec<Transform<Cam, Rob>>,
+}
+
+impl HandEyeSamples {
+    /// Adds the frames of `rest` that saw both markers, each paired with the robot state
+    /// nearest in time (within `max_dt_s`); how many.
+    fn add(&mut self, rest: &AtRest, markers: &[MarkerId; 3], max_dt_s: f64) -> usize {
+        let seen: Vec<(f64, [Isometry3<f64>; 2])> = rest
+            .frames
+            .iter()
+            .filter_map(|f| {
+                let both = [marker_pose(f, &markers[0])?, marker_pose(f, &markers[1])?];
+                Some((f.measured_at.as_secs_f64(), both))
+            })
+            .collect();
+        let robot: Vec<(f64, Transform<Base, Ee>)> = rest
+            .robot
+            .iter()
+            .filter_map(|s| Some((s.measured_at().as_secs_f64(), s.value()?.measured_cp)))
+            .collect();
+        let pairs = pair_by_time(&seen, &robot, max_dt_s);
+        for ([tool, base], ee) in &pairs {
+            self.robot.push(*ee);
+            self.tool.push(Transform::from_isometry(*tool));
+            self.base.push(Transform::from_isometry(*base));
+        }
+        pairs.len()
+    }
+}
+
+/// Turns the TCP from the rotation `at` (from its start, BASE) to `goal`.
+fn turn_to(
+    link: &mut Realtime,
+    at: &mut UnitQuaternion<f64>,
+    goal: UnitQuaternion<f64>,
+    limits: &StepLimits,
+) -> anyhow::Result<()> {
+    let w = (goal * at.inverse()).scaled_axis();
+    link.move_by(&Vector3::zeros(), &w, limits)?;
+    *at = goal;
+    Ok(())
+}
+
+/// Calibrates `rob_T_base` (hand-eye, sec. 4.3: "known rotations of its EE frame"): turns the
+/// TCP about itself through [`BASE_POSES`] orientations, records the robot's pose and both
+/// markers at rest at each, turns back to the start and solves (Park-Martin and
+/// Levenberg-Marquardt). The gate is the procedure's.
+fn calibrate_base(
+    link: &mut Realtime,
+    cfg: &SystemConfig,
+    markers: &[MarkerId; 3],
+) -> anyhow::Result<BaseCalibration> {
+    let started = Instant::now();
+    let limits = step_limits(cfg);
+    let max_dt_s = cfg.robot.link_cycle_ms.unwrap_or(cfg.robot.cycle_ms) * 1e-3;
+    let mut samples = HandEyeSamples::default();
+    let mut at = UnitQuaternion::identity();
+    for (k, turn) in HAND_EYE_TURNS_RAD.iter().take(BASE_POSES).enumerate() {
+        let goal = UnitQuaternion::from_scaled_axis(Vector3::from(*turn) * BASE_TURN_SCALE);
+        turn_to(link, &mut at, goal, &limits)
+            .with_context(|| format!("turning the robot to pose {k} of its base's calibration"))?;
+        let rest = link
+            .record_at_rest(BASE_FRAMES_PER_POSE, BASE_REST_TIMEOUT)
+            .with_context(|| format!("at pose {k} of the robot base's calibration"))?;
+        if samples.add(&rest, markers, max_dt_s) == 0 {
+            bail!(
+                "at pose {k} of the robot base's calibration the tracker saw the drill ({}) and \
+                 the robot base ({}) together in none of {} frames",
+                markers[0].0,
+                markers[1].0,
+                rest.frames.len()
+            );
+        }
+    }
+    turn_to(link, &mut at, UnitQuaternion::identity(), &limits)
+        .context("turning the robot back after its base's calibration")?;
+    let r = cal::hand_eye(
+        &samples.robot,
+        &samples.tool,
+        Some(&samples.base),
+        &HandEyeOptions::default(),
+    )
+    .context("the robot base's hand-eye calibration")?;
+    Ok(BaseCalibration {
+        rob_t_base: r
+            .rob_t_base
+            .context("the hand-eye solver gave no rob_T_base")?,
+        residual_mm: r.translation_residual_mm,
+        measured: Some(Measured {
+            rotation_residual_deg: r.rotation_residual_deg,
+            poses: BASE_POSES,
+            samples: samples.robot.len(),
+            seconds: started.elapsed().as_secs_f64(),
+        }),
+    })
+}
+
+/// The procedure past its gates: the registration's, the drill's (`tool_rms_mm`) and the
+/// robot base's (`hand_eye_residual_mm`).
+fn procedure(
+    reg: &Registration,
+    tool_rms_mm: f64,
+    hand_eye_residual_mm: f64,
+) -> anyhow::Result<Procedure> {
     let mut p = Procedure::new(QualityGates::DEFAULT);
     p.handle(
         TimeUs(0),
@@ -472,8 +622,8 @@ fn procedure(reg: &Registration, cal: &Calibration) -> anyhow::Result<Procedure>
     p.handle(
         TimeUs(0),
         Event::Calibration {
-            rms_mm: cal.tool_rms_mm,
-            hand_eye_residual_mm: cal.hand_eye_residual_mm,
+            rms_mm: tool_rms_mm,
+            hand_eye_residual_mm,
         },
     )
     .context("the calibration does not pass its gate")?;
@@ -658,8 +808,31 @@ fn fusion_components(filter: &str) -> anyhow::Result<Components> {
     }
 }
 
+/// The summary's account of `rob_T_base`: the matrix, its residual, and whether (and how)
+/// `run` calibrated it.
+fn base_json(b: &BaseCalibration) -> Value {
+    let mut v = json!({
+        "matrix": b.rob_t_base.to_rows(),
+        "translation_residual_mm": b.residual_mm,
+        "calibrated_here": b.measured.is_some(),
+    });
+    if let Some(m) = &b.measured {
+        v["rotation_residual_deg"] = json!(m.rotation_residual_deg);
+        v["poses"] = json!(m.poses);
+        v["samples"] = json!(m.samples);
+        v["duration_s"] = json!(m.seconds);
+    }
+    v
+}
+
 /// The run's JSON summary.
-fn summary(s: &RunSummary, lp: &ControlLoop, session: &Session, recording: &Path) -> Value {
+fn summary(
+    s: &RunSummary,
+    lp: &ControlLoop,
+    session: &Session,
+    base: &BaseCalibration,
+    recording: &Path,
+) -> Value {
     let transitions: Vec<Value> = lp
         .procedure()
         .log()
@@ -682,6 +855,7 @@ fn summary(s: &RunSummary, lp: &ControlLoop, session: &Session, recording: &Path
         "record_error": s.record_error,
         "operator_quit": s.stopped_by == Some("operator"),
         "transitions": transitions,
+        "rob_T_base": base_json(base),
         "link": session.link.stats(),
         "last_device_error": session.link.last_error(),
         "igtl_messages_sent": session.stream.as_ref().map(|s| s.server.sent()),
@@ -695,7 +869,6 @@ struct Plan {
     channel: Channel,
     reg: Registration,
     cal: Calibration,
-    procedure: Procedure,
     markers: [MarkerId; 3],
     operator: OperatorSpec,
     components: Components,
@@ -703,7 +876,9 @@ struct Plan {
     recording: PathBuf,
 }
 
-/// Reads and checks the inputs: the plan, the setup files, the gates, the flags.
+/// Reads and checks the inputs: the plan, the setup files, the gates, the flags. A base still
+/// to calibrate passes its gate here with a residual of zero; the measured one is gated in
+/// [`control_loop`].
 fn read_inputs(a: &Args) -> anyhow::Result<Plan> {
     let cfg = SystemConfig::load(&a.system)?;
     let trajectory = pick_trajectory(&a.plan, a.trajectory.as_deref())?;
@@ -723,8 +898,9 @@ fn read_inputs(a: &Args) -> anyhow::Result<Plan> {
             a.out.join("run.mcap")
         }
     };
+    let base_residual_mm = cal.base.as_ref().map_or(0.0, |b| b.residual_mm);
+    procedure(&reg, cal.tool_rms_mm, base_residual_mm)?;
     Ok(Plan {
-        procedure: procedure(&reg, &cal)?,
         markers: role_markers(&cfg)?,
         operator: parse_operator(&a.operator)?,
         components: fusion_components(&a.filter)?,
@@ -738,9 +914,18 @@ fn read_inputs(a: &Args) -> anyhow::Result<Plan> {
     })
 }
 
-/// Connects the devices (and the OpenIGTLink server), waits for the robot and records the
-/// tracker still; the link, the stream and the static frames.
-fn connect(a: &Args, p: &Plan) -> anyhow::Result<(Realtime, Option<Stream>, Vec<TrackerFrame>)> {
+/// The devices connected and the setup measured.
+struct Connected {
+    link: Realtime,
+    stream: Option<Stream>,
+    base: BaseCalibration,
+    /// The static recording.
+    frames: Vec<TrackerFrame>,
+}
+
+/// Connects the devices (and the OpenIGTLink server), waits for the robot, calibrates the
+/// robot base unless a file gave it, and records the tracker still.
+fn connect(a: &Args, p: &Plan) -> anyhow::Result<Connected> {
     let spindle = Spindle::new(seconds("spin-up-s", a.spin_up_s)?.as_micros() as i64);
     let robot = connect_robot(&a.robot, &p.cfg)?;
     let tracker = connect_tracker(&a.tracker, &p.cfg, &system_dir(&a.system))?;
@@ -757,13 +942,35 @@ fn connect(a: &Args, p: &Plan) -> anyhow::Result<(Realtime, Option<Stream>, Vec<
     let mut link = Realtime::new(robot, tracker, spindle);
     link.handshake(seconds("connect-timeout-s", a.connect_timeout_s)?)
         .with_context(|| format!("waiting for the robot at {}", a.robot))?;
-    eprintln!("run: the robot answers; recording the tracker with the robot still");
+    let base = match &p.cal.base {
+        Some(b) => b.clone(),
+        None => {
+            eprintln!("run: the robot answers; no rob_T_base given: calibrating the robot base");
+            let b = calibrate_base(&mut link, &p.cfg, &p.markers)?;
+            eprintln!(
+                "run: rob_T_base calibrated, residual {:.3} mm",
+                b.residual_mm
+            );
+            b
+        }
+    };
+    eprintln!("run: recording the tracker with the robot still");
     let frames = link.record_static(seconds("static-s", a.static_s)?);
-    Ok((link, stream, frames))
+    Ok(Connected {
+        link,
+        stream,
+        base,
+        frames,
+    })
 }
 
-/// The loop for the plan, with the fusion's noise and the drill's roll from `frames`.
-fn control_loop(p: Plan, frames: &[TrackerFrame]) -> anyhow::Result<ControlLoop> {
+/// The loop for the plan and the base's calibration (its gate checked), with the fusion's
+/// noise and the drill's roll from `frames`.
+fn control_loop(
+    p: Plan,
+    base: &BaseCalibration,
+    frames: &[TrackerFrame],
+) -> anyhow::Result<ControlLoop> {
     let m = &p.markers;
     let fusion = fusion_from_static(frames, m, &p.cal.tool_t_tcp, &p.cfg).with_context(|| {
         format!(
@@ -776,23 +983,29 @@ fn control_loop(p: Plan, frames: &[TrackerFrame]) -> anyhow::Result<ControlLoop>
     })?;
     let setup = Setup {
         tool_t_tcp: p.cal.tool_t_tcp,
-        rob_t_base: p.cal.rob_t_base,
+        rob_t_base: base.rob_t_base,
         pat_t_img: p.reg.pat_t_img,
         markers: m.clone(),
         channel: p.channel,
         img_r_tcp: facing(frames, m, &p.reg, &p.cal, &p.channel)?,
     };
     let config = loop_config(&p.cfg, fusion.with(p.components));
-    Ok(ControlLoop::new(config, setup, p.procedure)?)
+    let procedure = procedure(&p.reg, p.cal.tool_rms_mm, base.residual_mm)?;
+    Ok(ControlLoop::new(config, setup, procedure)?)
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
     let plan = read_inputs(&a)?;
-    let (link, stream, frames) = connect(&a, &plan)?;
+    let Connected {
+        link,
+        stream,
+        base,
+        frames,
+    } = connect(&a, &plan)?;
     let mut op = operator(&plan.operator)?;
     let (until, recording) = (plan.until, plan.recording.clone());
     let line = (plan.trajectory.entry_lps_mm, plan.trajectory.target_lps_mm);
-    let mut lp = control_loop(plan, &frames)?;
+    let mut lp = control_loop(plan, &base, &frames)?;
     let mut recorder = Recorder::create(&recording, lp.config(), lp.setup(), lp.procedure())?;
     let mut session = Session { link, stream };
     eprintln!("run: {} frames recorded; the loop runs", frames.len());
@@ -812,7 +1025,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     drop(op);
     session.link.finish();
     let finished = recorder.finish();
-    output::print(&summary(&s, &lp, &session, &recording))?;
+    output::print(&summary(&s, &lp, &session, &base, &recording))?;
     finished.context("finishing the recording")?;
     if let Some(e) = &s.record_error {
         bail!("the recording stopped early: {e}");
