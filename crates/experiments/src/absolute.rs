@@ -12,20 +12,16 @@ use otodrill_imaging::channel::ChannelSearch;
 use otodrill_imaging::evaluate::{evaluate, mean_sd};
 use otodrill_imaging::localise::{LocaliseParams, find_fiducials};
 use otodrill_imaging::volume::Volume;
-use otodrill_runtime::cycle::LoopConfig;
 use otodrill_runtime::procedure::State;
-use otodrill_runtime::virtual_time::loop_config;
 use otodrill_world::ct::{CtParams, scan};
 use otodrill_world::phantom::absolute_block_from;
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 
 use crate::lateral::{
-    ExperimentError, Preparation, RunOptions, base_setup, calibrate, drill_channel, fusion,
-    idealised, open_link, preparation, registered_in,
+    ExperimentError, Preparation, Prepared, RunOptions, drill_channel, open_link, prepare, station,
 };
 use crate::prediction::{Measured, TargetPrediction, predict_targets};
-use crate::procedures::{self as p, Bodies};
 
 /// One trajectory's errors (sec. 6.4).
 #[derive(Debug, Clone, PartialEq)]
@@ -80,10 +76,8 @@ pub fn run_absolute(
     ct: &CtParams,
 ) -> Result<AbsoluteResult, AbsoluteError> {
     let shared = SharedWorld::new(World::from_system(cfg, seed).map_err(ExperimentError::from)?);
-    let mut world = shared.lock();
     let block = absolute_block_from(&cfg.sim.phantoms.absolute);
-    world.mount(block.clone());
-    let b = Bodies::default();
+    shared.lock().mount(block.clone());
     let pre_pose = placement(20.0);
     let pre = scan(&block, &Default::default(), &pre_pose, ct, seed);
     let found = find_fiducials(&pre, &LocaliseParams::new(block.sphere_diameter_mm))?;
@@ -113,30 +107,27 @@ pub fn run_absolute(
             target_lps_mm: pre_pose * c.target,
         })
         .collect();
-    let cal = idealised(
-        calibrate(&mut world, cfg, &b, opts.pipeline)?,
-        &world,
-        opts.ideal,
-    );
-    let truth = p::block_points_in_cam(&world, &block.spheres);
-    let reg = p::register_spheres(&mut world, &b, &cal.pointer_tip, &img, &truth)
-        .map_err(ExperimentError::from)?;
     let targets: Vec<Point3<f64>> = plan.iter().map(|t| t.target_lps_mm).collect();
-    let prep = preparation(&cal, reg.fre_rms_mm, &img, &targets)?;
-    let pat_t_img = registered_in(reg.fixed_t_moving.inverse(), &world, opts.ideal, &pre_pose);
-    let setup0 = base_setup(&cal, pat_t_img, &b);
-    let config = LoopConfig {
-        feed_forward: opts.pipeline.feed_forward,
-        ..loop_config(cfg, fusion(&mut world, &setup0, cfg, opts.pipeline)?)
-    };
+    let mut link = open_link(cfg, &shared, opts.wire)?;
+    let Prepared {
+        prep,
+        setup0,
+        config,
+        ..
+    } = prepare(
+        &mut station(link.as_mut(), cfg)?,
+        cfg,
+        opts,
+        (&img, &pre_pose),
+        &block.spheres,
+        &targets,
+    )?;
     let lines: Vec<_> = plan
         .iter()
         .map(|t| (t.entry_lps_mm, t.target_lps_mm))
         .collect();
     let measured = Measured::new(&prep, cfg.tracker.kind, &config.fusion);
     let predicted = predict_targets(&measured, &img, &lines).map_err(ExperimentError::from)?;
-    drop(world);
-    let mut link = open_link(cfg, &shared, opts.wire)?;
     let mut failed = Vec::new();
     for (t, c) in plan.iter().zip(&block.channels) {
         let s = drill_channel(

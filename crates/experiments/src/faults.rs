@@ -15,16 +15,14 @@ use std::path::Path;
 use otodrill_runtime::link::WireFaults;
 use otodrill_runtime::procedure::State;
 use otodrill_runtime::record::Recorder;
-use otodrill_runtime::virtual_time::{loop_config, run, steady_operator};
+use otodrill_runtime::virtual_time::{run, steady_operator};
 use otodrill_world::phantom::lateral_block_from;
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 
 use crate::lateral::{
-    ExperimentError, Pipeline, Wire, base_setup, calibrate, drill_setup, fusion, open_link,
-    preparation,
+    ExperimentError, Pipeline, Prepared, RunOptions, Wire, drill_setup, open_link, prepare, station,
 };
-use crate::procedures::{self as p, Bodies};
 
 /// A fault and when it starts; `duration_s` where it ends by itself.
 #[derive(Debug, Clone, PartialEq)]
@@ -111,23 +109,33 @@ pub fn run_with_faults(
     record: Option<&Path>,
 ) -> Result<FaultRun, ExperimentError> {
     let shared = SharedWorld::new(World::from_system(cfg, seed)?);
-    let mut world = shared.lock();
     let block = lateral_block_from(&cfg.sim.phantoms.lateral);
-    world.mount(block.clone());
-    let b = Bodies::default();
-    let cal = calibrate(&mut world, cfg, &b, Pipeline::IMPROVED)?;
+    shared.lock().mount(block.clone());
     let img = block.measured_spheres(cfg.sim.phantoms.lateral.calliper_resolution_mm);
-    let truth = p::block_points_in_cam(&world, &block.spheres);
-    let reg = p::register_spheres(&mut world, &b, &cal.pointer_tip, &img, &truth)?;
     let (entry, target) =
         plan.unwrap_or_else(|| (block.channels[10].entry, block.channels[10].target));
-    let prep = preparation(&cal, reg.fre_rms_mm, &img, &[target])?;
-    let setup0 = base_setup(&cal, reg.fixed_t_moving.inverse(), &b);
-    let config = loop_config(cfg, fusion(&mut world, &setup0, cfg, Pipeline::IMPROVED)?);
+    let mut link = open_link(cfg, &shared, wire)?;
+    let opts = RunOptions {
+        wire,
+        ..RunOptions::new(Pipeline::IMPROVED)
+    };
+    let Prepared {
+        prep,
+        setup0,
+        config,
+        ..
+    } = prepare(
+        &mut station(link.as_mut(), cfg)?,
+        cfg,
+        &opts,
+        (&img, &Isometry3::identity()),
+        &block.spheres,
+        &[target],
+    )?;
+    let world = shared.lock();
     let (mut lp, script_start) = drill_setup(&world, &config, &setup0, &prep, entry, target)?;
     let start = world.now();
     drop(world);
-    let mut link = open_link(cfg, &shared, wire)?;
     let mut recorder = record
         .map(|path| Recorder::create(path, lp.config(), lp.setup(), lp.procedure()))
         .transpose()

@@ -16,7 +16,7 @@ use otodrill_runtime::link::{Direct, Link};
 use otodrill_runtime::lockstep::{Loopback, LoopbackError};
 use otodrill_runtime::procedure::{Event, Procedure, QualityGates, State};
 use otodrill_runtime::virtual_time::{
-    RunSummary, loop_config, measure_fusion_noise, run, steady_operator,
+    RunSummary, fusion_from_static, loop_config, run, steady_operator,
 };
 use otodrill_world::cmm::measure_hole;
 use otodrill_world::phantom::lateral_block_from;
@@ -26,6 +26,7 @@ use rand::SeedableRng;
 
 use crate::prediction::{Measured, TargetPrediction, predict_targets};
 use crate::procedures::{self as p, Bodies, ProcedureError};
+use crate::station::Station;
 
 /// Which pipeline to run: the paper's methods, or ours, component by component (issue 6,
 /// item 4): the fusion's three improvements (`Components`), the calibration's (the robot base
@@ -176,29 +177,25 @@ pub fn run_lateral(
     mut progress: impl FnMut(usize, usize),
 ) -> Result<LateralResult, ExperimentError> {
     let shared = SharedWorld::new(World::from_system(cfg, seed)?);
-    let mut world = shared.lock();
     let block = lateral_block_from(&cfg.sim.phantoms.lateral);
-    world.mount(block.clone());
-    let b = Bodies::default();
-    let cal = idealised(
-        calibrate(&mut world, cfg, &b, opts.pipeline)?,
-        &world,
-        opts.ideal,
-    );
+    shared.lock().mount(block.clone());
+    let mut link = open_link(cfg, &shared, opts.wire)?;
     // Image space of the lateral experiment: the block's own frame, spheres by calliper.
     let img = block.measured_spheres(cfg.sim.phantoms.lateral.calliper_resolution_mm);
-    let truth = p::block_points_in_cam(&world, &block.spheres);
-    let reg = p::register_spheres(&mut world, &b, &cal.pointer_tip, &img, &truth)?;
     let targets: Vec<Point3<f64>> = block.channels.iter().map(|c| c.target).collect();
-    let prep = preparation(&cal, reg.fre_rms_mm, &img, &targets)?;
-    let pat_t_img = registered(reg.fixed_t_moving.inverse(), &world, opts.ideal);
-    let setup0 = base_setup(&cal, pat_t_img, &b);
-    let config = LoopConfig {
-        feed_forward: opts.pipeline.feed_forward,
-        ..loop_config(cfg, fusion(&mut world, &setup0, cfg, opts.pipeline)?)
-    };
-    drop(world);
-    let mut link = open_link(cfg, &shared, opts.wire)?;
+    let Prepared {
+        prep,
+        setup0,
+        config,
+        ..
+    } = prepare(
+        &mut station(link.as_mut(), cfg)?,
+        cfg,
+        opts,
+        (&img, &Isometry3::identity()),
+        &block.spheres,
+        &targets,
+    )?;
     let n = holes
         .unwrap_or(block.channels.len())
         .min(block.channels.len());
@@ -243,16 +240,68 @@ pub fn run_lateral(
     Ok(result)
 }
 
-/// The fusion's configuration: R from a static recording, the paper's filter or all of ours.
+/// The fusion's configuration: R from a static recording through the tracker (2 s, the
+/// robot holding), the paper's filter or ours.
 pub fn fusion(
-    world: &mut World,
+    st: &mut Station,
     setup: &Setup,
     cfg: &SystemConfig,
     pipeline: Pipeline,
 ) -> Result<FusionConfig, ExperimentError> {
-    let f = measure_fusion_noise(world, &setup.markers, &setup.tool_t_tcp, 2_000_000, cfg)
+    let frames = st.record(2_000_000);
+    let f = fusion_from_static(&frames, &setup.markers, &setup.tool_t_tcp, cfg)
         .ok_or(ExperimentError::Noise)?;
     Ok(f.with(pipeline.fusion))
+}
+
+/// What the preparation before drilling established through the devices.
+pub struct Prepared {
+    pub calibrated: Calibrated,
+    pub prep: Preparation,
+    /// The loop's setup without a channel yet.
+    pub setup0: Setup,
+    pub config: LoopConfig,
+}
+
+/// A station on `link`, one robot cycle per step.
+pub fn station<'a>(
+    link: &'a mut dyn Link,
+    cfg: &SystemConfig,
+) -> Result<Station<'a>, ExperimentError> {
+    let cycle_us = (cfg.robot.cycle_ms * 1e3).round() as i64;
+    Station::new(link, cycle_us).ok_or(ExperimentError::NoWorld)
+}
+
+/// Calibrates (pointer, drill, robot base), registers the mounted block by its spheres
+/// (`img`: their image coordinates, and where the block lies in image space), and measures the
+/// fusion's noise, all through `st`; `targets` (image space) are where the TRE is predicted.
+pub fn prepare(
+    st: &mut Station,
+    cfg: &SystemConfig,
+    opts: &RunOptions,
+    (img, img_t_block): (&[Point3<f64>], &Isometry3<f64>),
+    spheres_block: &[Point3<f64>],
+    targets: &[Point3<f64>],
+) -> Result<Prepared, ExperimentError> {
+    let b = Bodies::default();
+    let cal = calibrate(st, cfg, &b, opts.pipeline)?;
+    let cal = idealised(cal, &st.world(), opts.ideal);
+    let truth = p::block_points_in_cam(&st.world(), spheres_block);
+    let reg = p::register_spheres(st, &b, &cal.pointer_tip, img, &truth)?;
+    let prep = preparation(&cal, reg.fre_rms_mm, img, targets)?;
+    let registration = reg.fixed_t_moving.inverse();
+    let pat_t_img = registered_in(registration, &st.world(), opts.ideal, img_t_block);
+    let setup0 = base_setup(&cal, pat_t_img, &b);
+    let config = LoopConfig {
+        feed_forward: opts.pipeline.feed_forward,
+        ..loop_config(cfg, fusion(st, &setup0, cfg, opts.pipeline)?)
+    };
+    Ok(Prepared {
+        calibrated: cal,
+        prep,
+        setup0,
+        config,
+    })
 }
 
 /// The calibration, or with `ideal.calibration` the scene's true drill tip and robot base
@@ -267,17 +316,7 @@ pub fn idealised(mut c: Calibrated, world: &World, ideal: Ideal) -> Calibrated {
 }
 
 /// The registration `pat_t_img`, or with `ideal.registration` the mounted phantom's true one
-/// (image space is the phantom's own frame as mounted; `img_t_block` maps the block frame
-/// into image space).
-pub fn registered(
-    pat_t_img: Transform<Pat, Img>,
-    world: &World,
-    ideal: Ideal,
-) -> Transform<Pat, Img> {
-    registered_in(pat_t_img, world, ideal, &Isometry3::identity())
-}
-
-/// [`registered`] for an image space in which the block sits at `img_t_block`.
+/// (image space in which the block sits at `img_t_block`).
 pub fn registered_in(
     pat_t_img: Transform<Pat, Img>,
     world: &World,
@@ -353,37 +392,38 @@ pub struct Calibrated {
 /// Pointer pivot (in a divot beside the block), the site's drill calibration (two-bit with an
 /// ART tracker as in Hannover, detent with an NDI one as in Vanderbilt) and hand-eye.
 pub fn calibrate(
-    world: &mut World,
+    st: &mut Station,
     cfg: &SystemConfig,
     b: &Bodies,
     pipeline: Pipeline,
 ) -> Result<Calibrated, ExperimentError> {
-    let divot = world
+    let divot = st
+        .world()
         .cam_t_block()
         .map_or(Point3::origin(), |t| t * Point3::new(-20.0, 37.5, 0.0));
-    let pointer_tip = p::pivot_pointer(world, b, &divot)?;
+    let pointer_tip = p::pivot_pointer(st, b, &divot)?;
     let (tool_t_tcp, tool_rms_mm) = match cfg.tracker.kind {
         TrackerKind::Dtrack => {
-            let r = p::calibrate_two_bit(world, b, &pointer_tip)?;
+            let r = p::calibrate_two_bit(st, b, &pointer_tip)?;
             (r.tool_t_tcp, r.length_check_mm.abs())
         }
         TrackerKind::Ndi => {
-            let r = p::calibrate_detent(world, b)?;
+            let r = p::calibrate_detent(st, b)?;
             (r.tool_t_tcp, r.tip_rms_mm)
         }
     };
     let he = p::calibrate_hand_eye(
-        world,
+        st,
         b,
         cfg.robot.max_step_mm,
         cfg.robot.max_step_deg.to_radians(),
         &pipeline.hand_eye(),
     )?;
+    let scene = *st.world().scene();
     let rob_t_base = he
         .rob_t_base
-        .unwrap_or_else(|| Transform::from_isometry(world.scene().rob_t_base));
-    let tcp_error_mm =
-        (tool_t_tcp.translation_mm() - world.scene().tool_t_tcp.translation.vector).norm();
+        .unwrap_or_else(|| Transform::from_isometry(scene.rob_t_base));
+    let tcp_error_mm = (tool_t_tcp.translation_mm() - scene.tool_t_tcp.translation.vector).norm();
     Ok(Calibrated {
         pointer_tip,
         tool_t_tcp,

@@ -12,3 +12,4 @@ pub mod fusion_figure;
 pub mod lateral;
 pub mod prediction;
 pub mod procedures;
+pub mod station;

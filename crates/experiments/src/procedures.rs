@@ -1,14 +1,16 @@
-//! What the operator does before drilling, performed on the simulated world with the
+//! What the operator does before drilling, performed through the devices (a [`Station`]) with the
 //! workstation's own algorithms: record tracker frames, pivot the pointer, touch fiducials,
 //! calibrate the drill (two-bit or detent) and the robot base (hand-eye).
 
 use nalgebra::{Point3, UnitQuaternion, Vector3, Vector6};
 use otodrill_algorithms::calibration::{self as cal, BitLengths, HandEyeOptions};
 use otodrill_algorithms::registration::{Registration, register};
-use otodrill_devices::{MarkerId, TimeUs, TrackerFrame};
-use otodrill_geometry::frames::{Base, Cam, Detent, Ee, Img, Pat, Pointer, Rob, Tool};
+use otodrill_devices::{MarkerId, TrackerFrame};
+use otodrill_geometry::frames::{Cam, Detent, Img, Pat, Pointer, Rob, Tool};
 use otodrill_geometry::{Frame, Transform};
 use otodrill_world::world::{DRILL_LENGTH_MM, World};
+
+use crate::station::Station;
 
 /// Why a procedure failed.
 #[derive(Debug, thiserror::Error)]
@@ -52,26 +54,6 @@ impl Default for Bodies {
     }
 }
 
-/// Advances the world by `ms` and returns the newest frame delivered (polled every 20 ms) that
-/// was measured after the call began: a frame from before is stale for what just changed.
-pub fn wait_frame(world: &mut World, ms: i64) -> Option<TrackerFrame> {
-    let mut newest = None;
-    let start = world.now();
-    let end = start.0 + ms * 1000;
-    while world.now().0 < end {
-        let t = TimeUs(world.now().0 + 20_000);
-        world.advance_to(t);
-        if let Some(f) = world
-            .tracker_mut()
-            .poll(t)
-            .filter(|f| f.measured_at > start)
-        {
-            newest = Some(f);
-        }
-    }
-    newest
-}
-
 /// The pose of `id` in `frame`, if valid.
 pub fn pose_in<A: Frame>(frame: &TrackerFrame, id: &MarkerId) -> Option<Transform<Cam, A>> {
     let m = frame.markers.iter().find(|m| &m.id == id)?;
@@ -96,26 +78,27 @@ pub fn orientations(
 
 /// Pivot calibration of the pointer (its tip in its own frame) in a divot at `divot` (camera).
 pub fn pivot_pointer(
-    world: &mut World,
+    st: &mut Station,
     b: &Bodies,
     divot: &Point3<f64>,
 ) -> Result<Vector3<f64>, ProcedureError> {
     let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
     let mut poses: Vec<Transform<Cam, Pointer>> = Vec::new();
     for q in orientations(&down, 24, 25.0) {
-        world.touch_with_pointer(divot, &q);
-        let f =
-            wait_frame(world, 120).ok_or_else(|| ProcedureError::NotSeen(b.pointer.0.clone()))?;
+        st.world().touch_with_pointer(divot, &q);
+        let f = st
+            .wait_frame(120)
+            .ok_or_else(|| ProcedureError::NotSeen(b.pointer.0.clone()))?;
         poses.extend(pose_in::<Pointer>(&f, &b.pointer));
     }
-    world.remove_pointer();
+    st.world().remove_pointer();
     Ok(cal::pivot(&poses)?.tip_in_tool_mm)
 }
 
 /// Touches `points` (camera frame) with the pointer, each for a few frames, and returns each
 /// point in the frame of body `reference` (eq. 3): `(cam_T_ref)⁻¹ cam_T_pointer tip`.
 pub fn touch<R: Frame>(
-    world: &mut World,
+    st: &mut Station,
     b: &Bodies,
     reference: &MarkerId,
     tip: &Vector3<f64>,
@@ -126,8 +109,9 @@ pub fn touch<R: Frame>(
     for p in points {
         let mut acc = Vec::new();
         for q in orientations(&down, 4, 10.0) {
-            world.touch_with_pointer(p, &q);
-            let f = wait_frame(world, 120)
+            st.world().touch_with_pointer(p, &q);
+            let f = st
+                .wait_frame(120)
                 .ok_or_else(|| ProcedureError::NotSeen(b.pointer.0.clone()))?;
             if let (Some(ptr), Some(r)) = (
                 pose_in::<Pointer>(&f, &b.pointer),
@@ -147,27 +131,27 @@ pub fn touch<R: Frame>(
             acc.iter().sum::<Vector3<f64>>() / acc.len() as f64,
         ));
     }
-    world.remove_pointer();
+    st.world().remove_pointer();
     Ok(out)
 }
 
 /// Registers image space to the patient: `img` points (sphere centres in image coordinates)
 /// against the same spheres touched in the patient frame; returns `img_T_pat` and its FRE.
 pub fn register_spheres(
-    world: &mut World,
+    st: &mut Station,
     b: &Bodies,
     tip: &Vector3<f64>,
     img_points: &[Point3<f64>],
     true_cam_points: &[Point3<f64>],
 ) -> Result<Registration<Img, Pat>, ProcedureError> {
-    let pat_points = touch::<Pat>(world, b, &b.patient, tip, true_cam_points)?;
+    let pat_points = touch::<Pat>(st, b, &b.patient, tip, true_cam_points)?;
     Ok(register::<Img, Pat>(img_points, &pat_points, None)?)
 }
 
 /// The Hannover two-bit calibration of `tool_T_tcp` (sec. 4.3): each bit's ball touched with
 /// the pointer in the drill holder.
 pub fn calibrate_two_bit(
-    world: &mut World,
+    st: &mut Station,
     b: &Bodies,
     tip: &Vector3<f64>,
 ) -> Result<cal::TwoBitResult, ProcedureError> {
@@ -178,25 +162,23 @@ pub fn calibrate_two_bit(
     };
     let mut balls = Vec::new();
     for l in [lengths.short_bit_mm, lengths.long_bit_mm] {
-        let ball = world.bit_ball(l);
-        balls.push(touch::<Tool>(world, b, &b.tool, tip, &[ball])?[0].coords);
+        let ball = st.world().bit_ball(l);
+        balls.push(touch::<Tool>(st, b, &b.tool, tip, &[ball])?[0].coords);
     }
     Ok(cal::two_bit(&balls[0], &balls[1], &lengths)?)
 }
 
 /// The Vanderbilt detent calibration of `tool_T_tcp` (sec. 4.3): the detent marker pivoted
 /// about the drill tip, then about a point 20 mm back on the shaft.
-pub fn calibrate_detent(
-    world: &mut World,
-    b: &Bodies,
-) -> Result<cal::DetentResult, ProcedureError> {
+pub fn calibrate_detent(st: &mut Station, b: &Bodies) -> Result<cal::DetentResult, ProcedureError> {
     let mut sessions = Vec::new();
     for back_mm in [0.0, 20.0] {
-        let tcp = world.true_tcp();
+        let tcp = st.world().true_tcp();
         let mut samples: Vec<(Transform<Cam, Tool>, Transform<Cam, Detent>)> = Vec::new();
         for q in orientations(&tcp.rotation, DETENT_POSES, DETENT_TILT_DEG) {
-            world.place_detent_on_drill(back_mm, &q);
-            let f = wait_frame(world, 120)
+            st.world().place_detent_on_drill(back_mm, &q);
+            let f = st
+                .wait_frame(120)
                 .ok_or_else(|| ProcedureError::NotSeen(b.detent.0.clone()))?;
             if let (Some(t), Some(d)) = (
                 pose_in::<Tool>(&f, &b.tool),
@@ -207,7 +189,7 @@ pub fn calibrate_detent(
         }
         sessions.push(samples);
     }
-    world.remove_detent();
+    st.world().remove_detent();
     Ok(cal::detent(&sessions[0], &sessions[1])?)
 }
 
@@ -227,25 +209,11 @@ pub const HAND_EYE_TURNS_RAD: [[f64; 3]; 8] = [
     [-0.08, -0.08, -0.08],
 ];
 
-/// Moves the robot open loop by `increment` (BASE, about the TCP) at its step limits.
-fn move_by(world: &mut World, increment: &Vector6<f64>, step_mm: f64, step_rad: f64) {
-    let n = (increment.fixed_rows::<3>(0).norm() / step_mm)
-        .max(increment.fixed_rows::<3>(3).norm() / step_rad)
-        .ceil()
-        .max(1.0) as usize;
-    let cycle = world.robot().params().cycle_us;
-    for _ in 0..n {
-        world.robot_mut().correct(&(increment / n as f64));
-        world.advance_to(TimeUs(world.now().0 + cycle));
-    }
-    world.advance_to(TimeUs(world.now().0 + 300_000));
-}
-
 /// Hand-eye calibration (sec. 4.3, "known rotations of its EE frame"): the robot turns its TCP
 /// about several axes; the controller's poses, the drill marker's and the base marker's give
 /// `ee_T_tool`, `cam_T_base` and `rob_T_base`.
 pub fn calibrate_hand_eye(
-    world: &mut World,
+    st: &mut Station,
     b: &Bodies,
     step_mm: f64,
     step_rad: f64,
@@ -257,23 +225,26 @@ pub fn calibrate_hand_eye(
         let goal = Vector3::from(t);
         let d = goal - at;
         at = goal;
-        move_by(
-            world,
+        st.move_by(
             &Vector6::new(0.0, 0.0, 0.0, d.x, d.y, d.z),
             step_mm,
             step_rad,
         );
-        let f = wait_frame(world, 120).ok_or_else(|| ProcedureError::NotSeen(b.tool.0.clone()))?;
-        if let (Some(t), Some(r)) = (pose_in::<Tool>(&f, &b.tool), pose_in::<Rob>(&f, &b.base)) {
-            robot.push(Transform::<Base, Ee>::from_isometry(
-                world.robot().measured_cp(),
-            ));
+        let f = st
+            .wait_frame(120)
+            .ok_or_else(|| ProcedureError::NotSeen(b.tool.0.clone()))?;
+        // The robot's pose as its driver reports it, the markers' as the tracker's does.
+        if let (Some(t), Some(r), Some(e)) = (
+            pose_in::<Tool>(&f, &b.tool),
+            pose_in::<Rob>(&f, &b.base),
+            st.robot_pose(),
+        ) {
+            robot.push(e);
             tool.push(t);
             rob.push(r);
         }
     }
-    move_by(
-        world,
+    st.move_by(
         &Vector6::new(0.0, 0.0, 0.0, -at.x, -at.y, -at.z),
         step_mm,
         step_rad,
