@@ -31,8 +31,10 @@ use crate::station::Station;
 /// Which pipeline to run: the paper's methods, or ours, component by component (issue 6,
 /// item 4): the fusion's three improvements (`Components`), the calibration's (the robot base
 /// by Park-Martin refined jointly by least squares instead of the classic closed form of
-/// Tsai-Lenz), and the control's (the desired pose's own motion fed forward on top of the PI,
-/// which alone lags a moving target).
+/// Tsai-Lenz), and a candidate for the control (the desired pose's own motion fed forward on
+/// top of the PI, which alone lags a moving target). The feed-forward is not in
+/// [`Pipeline::IMPROVED`]: `demo --compare` measured it worse on the Vanderbilt system's 40 ms
+/// cycle (+0.07 mm mean + radius at the bottom face, seed 2010), so ours keeps the paper's PI.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Pipeline {
     pub fusion: Components,
@@ -49,7 +51,7 @@ impl Pipeline {
     pub const IMPROVED: Self = Self {
         fusion: Components::ALL,
         refined_hand_eye: true,
-        feed_forward: true,
+        feed_forward: false,
     };
 
     /// The hand-eye calibration's options of this pipeline.

@@ -79,7 +79,7 @@ pub fn loop_config(cfg: &SystemConfig, fusion: FusionConfig) -> LoopConfig {
         retract_speed_mm_s: 2.0,
         align_tolerance_mm: 0.05,
         align_cycles: 10,
-        feed_forward: true,
+        feed_forward: false,
     }
 }
 

@@ -93,7 +93,7 @@ const COMPONENTS: [(&str, Pipeline); 5] = [
         },
     ),
     (
-        "control: feed-forward",
+        "control: feed-forward (candidate)",
         Pipeline {
             feed_forward: true,
             ..Pipeline::PAPER
@@ -129,7 +129,7 @@ pub(super) fn compare(
         write_json(&path, &report_json(r, args.seed, label(p)))?;
     }
     let mut md = String::from(
-        "## The paper's pipeline against ours (`--compare`)\n\nSame seed, same simulated systems; mean + radius is the paper's (mean + 3.29 sd major), mm. Each of our components alone on the paper's pipeline: its mean + radius, its change against the paper's, and (where the two pipelines differ by 0.01 mm or more) its share of the paper-to-ours change.\n\n| system, face | paper | improved | ratio | fusion: timestamped-lag | fusion: encoder-propagation | fusion: quaternion-orientation | calibration: refined hand-eye | control: feed-forward |\n|---|---|---|---|---|---|---|---|---|\n",
+        "## The paper's pipeline against ours (`--compare`)\n\nSame seed, same simulated systems; mean + radius is the paper's (mean + 3.29 sd major), mm. Each of our components alone on the paper's pipeline: its mean + radius, its change against the paper's, and (where the two pipelines differ by 0.01 mm or more) its share of the paper-to-ours change.\n\n| system, face | paper | improved | ratio | fusion: timestamped-lag | fusion: encoder-propagation | fusion: quaternion-orientation | calibration: refined hand-eye | control: feed-forward (candidate, not in ours) |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut out = serde_json::Map::new();
     for ((cfg, p), i) in systems.iter().zip(paper).zip(improved) {
