@@ -683,3 +683,64 @@ fn a_faulted_drilling_is_recorded_and_replays_bit_for_bit() {
     std::fs::write(&log, b"not a recording").unwrap();
     fails_with(&["replay", s(&log)], "MCAP");
 }
+
+/// `demo --compare --budget` on a few holes: both pipelines' reports, each component alone, and
+/// each error source off, in their JSON files and the report.
+#[test]
+fn the_demo_compares_pipelines_and_budgets_the_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_otodrill"))
+        .args([
+            "demo",
+            "--out",
+            s(dir.path()),
+            "--system",
+            "hannover",
+            "--holes",
+            "2",
+            "--compare",
+            "--budget",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json = |name: &str| -> Value {
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join(name)).unwrap()).unwrap()
+    };
+    assert_eq!(json("report-paper.json")["pipeline"], "paper");
+    assert_eq!(json("report-improved.json")["pipeline"], "improved");
+    let bottom = &json("comparison.json")["systems"]["hannover"]["bottom"];
+    assert!(
+        bottom["ratio"].as_f64().is_some_and(|r| r > 0.0),
+        "{bottom}"
+    );
+    assert_eq!(bottom["components"].as_object().unwrap().len(), 5);
+    let budget = &json("budget.json")["systems"]["hannover"];
+    for case in [
+        "none",
+        "tracker",
+        "robot",
+        "calibration",
+        "registration",
+        "all",
+    ] {
+        assert!(
+            budget[case]["bottom"]["mean_plus_radius_mm"].is_f64(),
+            "{case}"
+        );
+    }
+    // With every source off, nothing measurable is left.
+    let all = budget["all"]["bottom"]["mean_plus_radius_mm"]
+        .as_f64()
+        .unwrap();
+    let none = budget["none"]["bottom"]["mean_plus_radius_mm"]
+        .as_f64()
+        .unwrap();
+    assert!(all < 0.05 && all < none, "{all} against {none}");
+    let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
+    assert!(md.contains("--compare") && md.contains("Error budget") && md.contains("Prediction"));
+}
