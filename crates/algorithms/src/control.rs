@@ -125,6 +125,20 @@ impl PoseController {
     }
 }
 
+/// How many equal cycles a move of `translation_mm` and `rotation_rad` (rotation vector) needs
+/// so that no cycle's step exceeds `max_step_mm` or `max_step_rad` (at least one).
+pub fn steps_within(
+    translation_mm: &Vector3<f64>,
+    rotation_rad: &Vector3<f64>,
+    max_step_mm: f64,
+    max_step_rad: f64,
+) -> u32 {
+    (translation_mm.norm() / max_step_mm)
+        .max(rotation_rad.norm() / max_step_rad)
+        .ceil()
+        .max(1.0) as u32
+}
+
 /// An increment computed in `rob` expressed in the robot's BASE frame: both the translation and
 /// the rotation vector are rotated by `base_R_rob` (the rotation of `(rob_T_base)⁻¹`); the
 /// rotation stays about the TCP, as the robot's TOOL.

@@ -15,6 +15,7 @@ pub mod dtrack;
 pub mod igtl;
 pub mod melfa;
 pub mod ndi;
+pub mod robot_poll;
 pub mod rsi;
 pub mod seam;
 pub mod udp;

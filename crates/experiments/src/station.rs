@@ -7,6 +7,7 @@
 use std::sync::MutexGuard;
 
 use nalgebra::Vector6;
+use otodrill_algorithms::control::steps_within;
 use otodrill_devices::{RobotCommand, RobotState, TimeUs, TrackerFrame};
 use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Base, Ee};
@@ -87,14 +88,14 @@ impl<'a> Station<'a> {
     /// Moves the robot open loop by `increment` (BASE, about the TCP) in steps within
     /// `step_mm` and `step_rad`, one per cycle, then lets it settle.
     pub fn move_by(&mut self, increment: &Vector6<f64>, step_mm: f64, step_rad: f64) {
-        let n = (increment.fixed_rows::<3>(0).norm() / step_mm)
-            .max(increment.fixed_rows::<3>(3).norm() / step_rad)
-            .ceil()
-            .max(1.0) as usize;
-        let step = increment / n as f64;
+        let (d, w) = (
+            increment.fixed_rows::<3>(0).into_owned(),
+            increment.fixed_rows::<3>(3).into_owned(),
+        );
+        let n = steps_within(&d, &w, step_mm, step_rad);
         let command = RobotCommand::Step {
-            translation_mm: step.fixed_rows::<3>(0).into_owned(),
-            rotation_rad: step.fixed_rows::<3>(3).into_owned(),
+            translation_mm: d / f64::from(n),
+            rotation_rad: w / f64::from(n),
         };
         for _ in 0..n {
             self.cycle(&command);

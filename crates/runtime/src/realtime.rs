@@ -35,6 +35,7 @@
 use std::time::{Duration, Instant};
 
 use nalgebra::{Isometry3, Vector3};
+use otodrill_algorithms::control::steps_within;
 use otodrill_devices::{
     DeviceError, Robot, RobotCommand, RobotState, Sample, TimeUs, Tracker, TrackerFrame,
 };
@@ -318,17 +319,19 @@ impl Realtime {
         rotation_rad: &Vector3<f64>,
         limits: &StepLimits,
     ) -> Result<(), RealtimeError> {
-        let n = (translation_mm.norm() / limits.max_step_mm)
-            .max(rotation_rad.norm() / limits.max_step_rad)
-            .ceil()
-            .max(1.0);
+        let n = steps_within(
+            translation_mm,
+            rotation_rad,
+            limits.max_step_mm,
+            limits.max_step_rad,
+        );
         let step = RobotCommand::Step {
-            translation_mm: translation_mm / n,
-            rotation_rad: rotation_rad / n,
+            translation_mm: translation_mm / f64::from(n),
+            rotation_rad: rotation_rad / f64::from(n),
         };
         let cycle_us = limits.cycle.as_micros() as i64;
         let mut due = self.link_now();
-        for _ in 0..n as u64 {
+        for _ in 0..n {
             due = TimeUs(due.0 + cycle_us);
             self.service_until(due, |_| false);
             let grace = TimeUs(self.link_now().0 + self.robot.cycle_us().max(cycle_us));

@@ -29,6 +29,7 @@ use otodrill_protocols::mxt::{
     decode, encode,
 };
 
+use crate::robot_poll::outcome;
 use crate::rsi::motion::apply_increment;
 use crate::udp::recv_datagram;
 
@@ -321,22 +322,17 @@ impl Robot for MelfaDriver {
     fn poll(&mut self, now: TimeUs) -> Result<Option<Sample<RobotState>>, DeviceError> {
         self.malformed_since_poll = false;
         self.service(now);
-        if let Some(s) = self.latest.take() {
-            return Ok(Some(s));
+        let malformed = (self.last_error.as_ref())
+            .filter(|_| self.malformed_since_poll)
+            .map(ToString::to_string);
+        // After END the controller's silence is expected, not a lost link.
+        let heard = self.last_rx.filter(|_| !self.ended);
+        let latest = self.latest.take();
+        let r = outcome(latest, malformed, heard, now, 3 * self.config.link_cycle_us);
+        if matches!(r, Err(DeviceError::Lost { .. })) {
+            self.stats.lost += 1;
         }
-        if self.malformed_since_poll {
-            if let Some(e) = &self.last_error {
-                return Err(DeviceError::Protocol(e.to_string()));
-            }
-        }
-        if let Some(t) = self.last_rx {
-            let silent_us = now.since(t);
-            if silent_us > 3 * self.config.link_cycle_us && !self.ended {
-                self.stats.lost += 1;
-                return Err(DeviceError::Lost { silent_us });
-            }
-        }
-        Ok(None)
+        r
     }
 
     fn servo(&mut self, _now: TimeUs, command: RobotCommand) -> Result<(), DeviceError> {

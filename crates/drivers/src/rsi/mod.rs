@@ -24,6 +24,7 @@
 pub mod motion;
 pub mod sim;
 
+use crate::robot_poll::outcome;
 use crate::udp::recv_datagram;
 use std::io::ErrorKind;
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
@@ -404,24 +405,23 @@ impl Robot for RsiServer {
     fn poll(&mut self, now: TimeUs) -> Result<Option<Sample<RobotState>>, DeviceError> {
         self.malformed_since_poll = false;
         self.service(now);
-        if let Some(s) = self.latest.take() {
-            return Ok(Some(s));
+        let malformed = (self.last_error.as_ref())
+            .filter(|_| self.malformed_since_poll)
+            .map(ToString::to_string);
+        let latest = self.latest.take();
+        let r = outcome(
+            latest,
+            malformed,
+            self.last_rx,
+            now,
+            3 * self.config.cycle_us,
+        );
+        if matches!(r, Err(DeviceError::Lost { .. })) {
+            self.queued = None;
+            self.last_ipoc = None;
+            self.stats.lost += 1;
         }
-        if self.malformed_since_poll {
-            if let Some(e) = &self.last_error {
-                return Err(DeviceError::Protocol(e.to_string()));
-            }
-        }
-        if let Some(t) = self.last_rx {
-            let silent_us = now.since(t);
-            if silent_us > 3 * self.config.cycle_us {
-                self.queued = None;
-                self.last_ipoc = None;
-                self.stats.lost += 1;
-                return Err(DeviceError::Lost { silent_us });
-            }
-        }
-        Ok(None)
+        r
     }
 
     fn servo(&mut self, _now: TimeUs, command: RobotCommand) -> Result<(), DeviceError> {
