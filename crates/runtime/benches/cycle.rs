@@ -13,10 +13,12 @@ use otodrill_geometry::Transform;
 use otodrill_runtime::cycle::{ControlLoop, Inputs, Setup};
 use otodrill_runtime::hmi::HmiInput;
 use otodrill_runtime::link::robot_sample;
-use otodrill_runtime::procedure::{Event, Procedure, QualityGates};
 use otodrill_runtime::virtual_time::{loop_config, measure_fusion_noise};
 use otodrill_world::phantom::lateral_block;
 use otodrill_world::world::World;
+
+#[path = "../tests/common/mod.rs"]
+mod common;
 
 fn main() {
     let cfg = SystemConfig::load("hannover").expect("built-in system");
@@ -42,34 +44,10 @@ fn main() {
         &cfg,
     )
     .expect("noise");
-    let procedure = || {
-        let g = QualityGates {
-            max_fre_mm: 1.0,
-            max_predicted_tre_mm: 1.0,
-            max_calibration_rms_mm: 1.0,
-            max_hand_eye_residual_mm: 2.0,
-        };
-        let mut p = Procedure::new(g);
-        let _ = p.handle(
-            TimeUs(0),
-            Event::Registration {
-                fre_mm: 0.1,
-                predicted_tre_mm: 0.2,
-            },
-        );
-        let _ = p.handle(
-            TimeUs(0),
-            Event::Calibration {
-                rms_mm: 0.1,
-                hand_eye_residual_mm: 0.1,
-            },
-        );
-        p
-    };
     // Record 20 000 cycles of inputs (4 minutes of 12 ms cycles) from the world.
     let mut recorded: Vec<(TimeUs, Option<TrackerFrame>, Sample<RobotState>)> = Vec::new();
     let config = loop_config(&cfg, fusion);
-    let mut lp = ControlLoop::new(config.clone(), setup.clone(), procedure()).expect("loop");
+    let mut lp = ControlLoop::new(config.clone(), setup.clone(), common::prepared()).expect("loop");
     let mut t = world.now();
     for _ in 0..20_000 {
         t = TimeUs(t.0 + config.cycle_us);
@@ -96,7 +74,7 @@ fn main() {
         recorded.push((t, frame, robot));
     }
     // Replay them into a fresh loop, timing each cycle.
-    let mut lp = ControlLoop::new(config, setup, procedure()).expect("loop");
+    let mut lp = ControlLoop::new(config, setup, common::prepared()).expect("loop");
     let mut ns: Vec<u128> = recorded
         .iter()
         .map(|(t, f, r)| {

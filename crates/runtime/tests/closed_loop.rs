@@ -1,14 +1,12 @@
 //! The control loop against the world simulator in virtual time: alignment, drilling along the
 //! planned line, retraction, and the hole the CMM then measures.
 
-use nalgebra::{Point2, Vector3};
-use otodrill_algorithms::trajectory::Channel;
-use otodrill_devices::{MarkerId, TimeUs};
+use nalgebra::Point2;
+use otodrill_devices::TimeUs;
 use otodrill_formats::system::SystemConfig;
-use otodrill_geometry::Transform;
-use otodrill_runtime::cycle::{ControlLoop, Setup};
+use otodrill_runtime::cycle::ControlLoop;
 use otodrill_runtime::link::{Direct, WireFaults};
-use otodrill_runtime::procedure::{Event, Procedure, QualityGates, State};
+use otodrill_runtime::procedure::State;
 use otodrill_runtime::virtual_time::{loop_config, measure_fusion_noise, run, steady_operator};
 use otodrill_world::cmm::measure_hole;
 use otodrill_world::phantom::lateral_block;
@@ -16,58 +14,8 @@ use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 use rand::SeedableRng;
 
-fn gates() -> QualityGates {
-    QualityGates {
-        max_fre_mm: 1.0,
-        max_predicted_tre_mm: 1.0,
-        max_calibration_rms_mm: 1.0,
-        max_hand_eye_residual_mm: 2.0,
-    }
-}
-
-/// A loop with the scene's true calibration and registration (the experiments compute them).
-fn true_setup(
-    world: &World,
-    channel_index: usize,
-) -> (Setup, (nalgebra::Point3<f64>, nalgebra::Point3<f64>)) {
-    let scene = world.scene();
-    let m = world.phantom().unwrap();
-    let c = m.block.channels[channel_index].clone();
-    let channel = Channel::new(c.entry, c.target).unwrap();
-    // Keep the roll about the drill axis where it is (the marker stays facing the camera).
-    let tcp_in_block = world.cam_t_block().unwrap().inverse() * world.true_tcp();
-    let img_r_tcp = channel.facing_rotation(&Vector3::x(), &(tcp_in_block.rotation * Vector3::x()));
-    let setup = Setup {
-        tool_t_tcp: Transform::from_isometry(scene.tool_t_tcp),
-        rob_t_base: Transform::from_isometry(scene.rob_t_base),
-        pat_t_img: Transform::from_isometry(m.pat_t_block),
-        markers: ["drill", "robot-base", "patient"].map(|n| MarkerId(n.into())),
-        channel,
-        img_r_tcp,
-    };
-    (setup, (c.entry, c.target))
-}
-
-fn prepared() -> Procedure {
-    let mut p = Procedure::new(gates());
-    p.handle(
-        TimeUs(0),
-        Event::Registration {
-            fre_mm: 0.1,
-            predicted_tre_mm: 0.2,
-        },
-    )
-    .unwrap();
-    p.handle(
-        TimeUs(0),
-        Event::Calibration {
-            rms_mm: 0.1,
-            hand_eye_residual_mm: 0.1,
-        },
-    )
-    .unwrap();
-    p
-}
+mod common;
+use common::{prepared, true_setup};
 
 fn drill_one(
     system: &str,

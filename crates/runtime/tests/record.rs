@@ -4,16 +4,13 @@
 
 use std::path::Path;
 
-use nalgebra::Vector3;
-use otodrill_algorithms::trajectory::Channel;
-use otodrill_devices::{MarkerId, RobotCommand, TimeUs};
+use otodrill_devices::{RobotCommand, TimeUs};
 use otodrill_formats::mcap;
 use otodrill_formats::system::SystemConfig;
-use otodrill_geometry::Transform;
-use otodrill_runtime::cycle::{ControlLoop, Outputs, Setup};
+use otodrill_runtime::cycle::{ControlLoop, Outputs};
 use otodrill_runtime::hmi::{HmiInput, Operator};
 use otodrill_runtime::link::{Direct, WireFaults};
-use otodrill_runtime::procedure::{Event, Procedure, QualityGates, State};
+use otodrill_runtime::procedure::State;
 use otodrill_runtime::record::{
     GainOverrides, INPUTS_TOPIC, OUTPUTS_TOPIC, RecordError, Recorder, START_TOPIC, replay,
 };
@@ -22,43 +19,10 @@ use otodrill_world::phantom::lateral_block;
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 
+mod common;
+
 /// Cycles recorded: 24 s of the Hannover robot's 12 ms, through alignment into drilling.
 const CYCLES: usize = 2000;
-
-/// A loop with the scene's true calibration and registration, past both quality gates.
-fn setup(world: &World) -> (Setup, Procedure) {
-    let scene = world.scene();
-    let m = world.phantom().unwrap();
-    let c = &m.block.channels[9];
-    let channel = Channel::new(c.entry, c.target).unwrap();
-    let tcp_in_block = world.cam_t_block().unwrap().inverse() * world.true_tcp();
-    let img_r_tcp = channel.facing_rotation(&Vector3::x(), &(tcp_in_block.rotation * Vector3::x()));
-    let setup = Setup {
-        tool_t_tcp: Transform::from_isometry(scene.tool_t_tcp),
-        rob_t_base: Transform::from_isometry(scene.rob_t_base),
-        pat_t_img: Transform::from_isometry(m.pat_t_block),
-        markers: ["drill", "robot-base", "patient"].map(|n| MarkerId(n.into())),
-        channel,
-        img_r_tcp,
-    };
-    let mut p = Procedure::new(QualityGates {
-        max_fre_mm: 1.0,
-        max_predicted_tre_mm: 1.0,
-        max_calibration_rms_mm: 1.0,
-        max_hand_eye_residual_mm: 2.0,
-    });
-    let registration = Event::Registration {
-        fre_mm: 0.1,
-        predicted_tre_mm: 0.2,
-    };
-    let calibration = Event::Calibration {
-        rms_mm: 0.1,
-        hand_eye_residual_mm: 0.1,
-    };
-    p.handle(TimeUs(0), registration).unwrap();
-    p.handle(TimeUs(0), calibration).unwrap();
-    (setup, p)
-}
 
 /// An operator given by a function of the cycle's time and length.
 struct Hmi<F>(F);
@@ -80,7 +44,8 @@ fn record(
     let cfg = SystemConfig::from_embedded("hannover").unwrap().unwrap();
     let mut world = World::from_system(&cfg, 3).unwrap();
     world.mount(lateral_block());
-    let (setup, procedure) = setup(&world);
+    let (setup, _) = common::true_setup(&world, 9);
+    let procedure = common::prepared();
     let fusion = measure_fusion_noise(
         &mut world,
         &setup.markers,
