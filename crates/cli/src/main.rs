@@ -46,7 +46,7 @@ enum Command {
     /// Replay a recorded control loop from its inputs and compare its commands bit for bit.
     Replay(commands::replay::Args),
     /// Drill in real time against real devices, recorded to MCAP (docs/run.md).
-    Run(commands::run::Args),
+    Run(Box<commands::run::Args>),
     /// The paper's figures on the simulated systems (`figure fusion`: Fig. 7), PNG + SVG + CSV.
     #[command(subcommand)]
     Figure(commands::figure::Command),
@@ -66,7 +66,7 @@ fn main() -> ExitCode {
         Command::Track(a) => commands::track::run(a),
         Command::Jog(a) => commands::jog::run(a),
         Command::Replay(a) => commands::replay::run(a),
-        Command::Run(a) => commands::run::run(a),
+        Command::Run(a) => commands::run::run(*a),
         Command::Figure(c) => commands::figure::run(c),
     };
     match result {

@@ -52,6 +52,15 @@ pub struct TrackerFrame {
     pub markers: Vec<TrackedMarker>,
 }
 
+impl TrackerFrame {
+    /// The valid pose of body `id` in this frame, `cam_T_id`, labelled as frame `A` (None: the
+    /// body is not in the frame, or not valid in it).
+    pub fn pose<A: otodrill_geometry::Frame>(&self, id: &MarkerId) -> Option<Transform<Cam, A>> {
+        let m = self.markers.iter().find(|m| &m.id == id)?;
+        m.pose.value().map(|p| p.relabel())
+    }
+}
+
 /// What a robot controller reported in one cycle.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RobotState {

@@ -56,8 +56,7 @@ impl Default for Bodies {
 
 /// The pose of `id` in `frame`, if valid.
 pub fn pose_in<A: Frame>(frame: &TrackerFrame, id: &MarkerId) -> Option<Transform<Cam, A>> {
-    let m = frame.markers.iter().find(|m| &m.id == id)?;
-    m.pose.value().map(|p| p.relabel())
+    frame.pose(id)
 }
 
 /// A spread of orientations for pivoting and touching: tilts up to `tilt_deg` about x and y

@@ -11,6 +11,7 @@ use otodrill_algorithms::control::steps_within;
 use otodrill_devices::{RobotCommand, RobotState, TimeUs, TrackerFrame};
 use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Base, Ee};
+use otodrill_runtime::capture::Hold;
 use otodrill_runtime::link::{Link, WireFaults};
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
@@ -26,6 +27,17 @@ pub struct Station<'a> {
     cycle_us: i64,
     now: TimeUs,
     robot: Option<RobotState>,
+}
+
+/// How long one [`Hold::hold`] holds the robot, µs.
+const HOLD_US: i64 = 100_000;
+
+/// The guided set-up steps (`otodrill_runtime::capture`) in virtual time.
+impl Hold for Station<'_> {
+    fn hold(&mut self) -> (TimeUs, Vec<TrackerFrame>) {
+        let frames = self.record(HOLD_US);
+        (self.now, frames)
+    }
 }
 
 impl<'a> Station<'a> {

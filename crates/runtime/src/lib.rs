@@ -3,6 +3,7 @@
 //! runs in virtual time against the world, in lockstep over the real protocols and in real time
 //! against real devices.
 
+pub mod capture;
 pub mod cycle;
 pub mod evdev;
 pub mod hmi;

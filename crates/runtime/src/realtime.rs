@@ -43,6 +43,7 @@ use otodrill_drivers::melfa::MelfaDriver;
 use otodrill_drivers::rsi::RsiServer;
 use otodrill_world::seam::SharedWorld;
 
+use crate::capture::Hold;
 use crate::link::{Link, Tap, WireFaults};
 
 /// The longest the link waits on the robot's socket before it polls the tracker again.
@@ -421,6 +422,17 @@ impl Realtime {
         }
         let until = TimeUs(now.0 + STOP_CYCLES * self.robot.cycle_us());
         self.service_until(until, |_| false);
+    }
+}
+
+/// How long one [`Hold::hold`] holds the robot before it returns the frames.
+const HOLD_SLICE: Duration = Duration::from_millis(100);
+
+/// The guided set-up steps ([`crate::capture`]) watch the tracker while the robot holds.
+impl Hold for Realtime {
+    fn hold(&mut self) -> (TimeUs, Vec<TrackerFrame>) {
+        let frames = self.record_static(HOLD_SLICE);
+        (self.now(), frames)
     }
 }
 

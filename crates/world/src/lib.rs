@@ -7,6 +7,7 @@
 //! not change the others. Parameters come from data sheets and the paper
 //! (`shared/reference/hardware.md`), never tuned to flatter a result.
 
+pub mod assistant;
 pub mod bias;
 pub mod clock;
 pub mod cmm;

@@ -31,6 +31,8 @@ pub enum Source {
     Faults,
     /// The tracker's volumetric bias field.
     TrackerBias,
+    /// The simulated assistant's seating errors ([`crate::assistant`]).
+    Assistant,
 }
 
 /// The streams of one run.

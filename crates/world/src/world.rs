@@ -11,6 +11,7 @@ use otodrill_formats::sim::{KinematicErrorPreset, VolumeShape};
 use otodrill_formats::system::{RobotKind, SystemConfig, ToolRole};
 use rand_chacha::ChaCha8Rng;
 
+use crate::assistant::Assistant;
 use crate::clock::{Periodic, TimeUs};
 use crate::drill::{CutRecord, Spindle, WORKING_LENGTH_MM};
 use crate::kinematics::{Chain, KinematicErrors, KinematicsError, kr3, perturbed, rv3s};
@@ -106,6 +107,9 @@ pub struct World {
     cam_t_room: Isometry3<f64>,
     room_t_base: Isometry3<f64>,
     tools: HandTools,
+    /// The simulated assistant whose hands hold the pointer and detent on a timeline (None:
+    /// the tools move only when a caller moves them).
+    assistant: Option<Assistant>,
 }
 
 /// The hand-held tracked tools and their true geometry.
@@ -126,7 +130,7 @@ struct HandTools {
 
 /// Pointer tip manufacturing error and seating error on a ball, per axis (hardware.md §8).
 const POINTER_TIP_SIGMA_MM: f64 = 0.1;
-const SEATING_SIGMA_MM: f64 = 0.05;
+pub(crate) const SEATING_SIGMA_MM: f64 = 0.05;
 /// The surgical drill from its holder reference to its tip (hardware.md §7: 60 mm tip to collet).
 pub const DRILL_LENGTH_MM: f64 = 60.0;
 
@@ -268,6 +272,7 @@ impl World {
             cam_t_room: Isometry3::identity(),
             room_t_base: scene.cam_t_base,
             tools: hand_tools(cfg, &streams),
+            assistant: None,
         })
     }
 
@@ -335,13 +340,30 @@ impl World {
     /// Holds the pointer so that its detent seats on the point `p` (camera frame), turned by
     /// `orientation` (of the pointer in the camera); the seat is off by a small random error.
     pub fn touch_with_pointer(&mut self, p: &Point3<f64>, orientation: &UnitQuaternion<f64>) {
+        let seat = gauss3(&mut self.tools.rng, SEATING_SIGMA_MM);
+        self.hold_pointer(&Point3::from(p.coords + seat), orientation);
+    }
+
+    /// Holds the pointer with its true tip exactly on `tip` (camera frame), turned by
+    /// `orientation` (of the pointer in the camera): no seating error is drawn.
+    pub fn hold_pointer(&mut self, tip: &Point3<f64>, orientation: &UnitQuaternion<f64>) {
         let t = &mut self.tools;
-        let seat = gauss3(&mut t.rng, SEATING_SIGMA_MM);
         let cam_t_pointer = Isometry3::from_parts(
-            Translation3::from(p.coords + seat - orientation * t.pointer_tip),
+            Translation3::from(tip.coords - orientation * t.pointer_tip),
             *orientation,
         );
         t.pointer = Some(self.cam_t_room.inverse() * cam_t_pointer);
+    }
+
+    /// The pointer's true tip in its own frame (the system file's `tip_mm` plus its
+    /// manufacturing error).
+    pub fn pointer_tip_true(&self) -> Vector3<f64> {
+        self.tools.pointer_tip
+    }
+
+    /// The true `cam_T_pointer` now (None: the pointer is out of the scene).
+    pub fn cam_t_pointer(&self) -> Option<Isometry3<f64>> {
+        self.tools.pointer.map(|p| self.cam_t_room * p)
     }
 
     /// Puts the pointer away (it leaves the scene).
@@ -373,6 +395,15 @@ impl World {
         self.tools.detent = None;
     }
 
+    /// Lets `a` hold the hand tools from now on, at each physics step (None: nobody does).
+    pub fn set_assistant(&mut self, a: Option<Assistant>) {
+        self.assistant = a;
+    }
+
+    pub fn assistant(&self) -> Option<&Assistant> {
+        self.assistant.as_ref()
+    }
+
     /// The centre of a calibration bit's ball (sec. 4.3) in the drill holder, camera frame: the
     /// bit of `length_mm` from the holder reference along the drill's axis.
     pub fn bit_ball(&self, length_mm: f64) -> Point3<f64> {
@@ -395,7 +426,7 @@ impl World {
             }
             ToolRole::RobotBase => Some(self.cam_t_base() * self.scene.rob_t_base.inverse()),
             ToolRole::Patient => Some(self.cam_t_room * self.patient.pose(self.now)),
-            ToolRole::Pointer => self.tools.pointer.map(|p| self.cam_t_room * p),
+            ToolRole::Pointer => self.cam_t_pointer(),
             ToolRole::Detent => self.tools.detent.map(|d| self.cam_t_room * d),
         }
     }
@@ -428,6 +459,11 @@ impl World {
         };
         if self.phantom.is_some() && now.0 % every == 0 {
             self.cut(now);
+        }
+        // The hands move before the tracker looks, so a capture sees where they are now.
+        if let Some(mut a) = self.assistant.take() {
+            a.act(self);
+            self.assistant = Some(a);
         }
         if self.tracker.next_capture() <= now {
             let world = &*self;

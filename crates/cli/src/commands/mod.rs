@@ -10,6 +10,7 @@ pub mod jog;
 pub mod register;
 pub mod replay;
 pub mod run;
+pub mod run_guided;
 pub mod sim;
 pub mod sim_robot;
 pub mod sim_run;

@@ -45,6 +45,7 @@ use otodrill_runtime::virtual_time::{
 use otodrill_world::seam::SharedWorld;
 use serde_json::{Value, json};
 
+use super::run_guided::{self, GuidedArgs, GuidedPlan};
 use super::track::plus_name;
 use crate::output;
 
@@ -135,6 +136,8 @@ pub struct Args {
     /// The fusion: `paper` (sec. 5.3) or `improved` (every improvement).
     #[arg(long, default_value = "improved")]
     filter: String,
+    #[command(flatten)]
+    guided: GuidedArgs,
 }
 
 /// A number of seconds from the command line as a duration.
@@ -210,20 +213,16 @@ fn matrix<A: otodrill_geometry::Frame, B: otodrill_geometry::Frame>(
     Transform::from_rows(&rows).with_context(|| format!("{}: {key:?}", path.display()))
 }
 
-/// What the registration established.
-struct Registration {
-    pat_t_img: Transform<Pat, Img>,
-    fre_mm: f64,
-    predicted_tre_mm: f64,
+/// What the registration established, from a file or made here.
+pub(super) struct Registration {
+    pub pat_t_img: Transform<Pat, Img>,
+    pub fre_mm: f64,
+    pub predicted_tre_mm: f64,
+    /// The summary's account of it.
+    pub summary: Value,
 }
 
-fn read_registration(path: Option<&Path>) -> anyhow::Result<Registration> {
-    let Some(path) = path else {
-        bail!(
-            "no --registration: run `otodrill register --fixed IMAGE_POINTS --moving \
-             PATIENT_POINTS --target PATIENT_TARGETS` and pass its output"
-        );
-    };
+fn read_registration(path: &Path) -> anyhow::Result<Registration> {
     let v = read_json(path)?;
     let img_t_pat: Transform<Img, Pat> = matrix(&v, "matrix", path)?;
     let tre: Vec<f64> = serde_json::from_value(v["predicted_tre_rms_mm"].clone())
@@ -239,14 +238,28 @@ fn read_registration(path: Option<&Path>) -> anyhow::Result<Registration> {
         pat_t_img: img_t_pat.inverse(),
         fre_mm: number(&v, "fre_rms_mm", path)?,
         predicted_tre_mm,
+        summary: json!({
+            "matrix": img_t_pat.to_rows(),
+            "fre_rms_mm": number(&v, "fre_rms_mm", path)?,
+            "predicted_tre_rms_mm": tre,
+            "made_here": false,
+            "file": path.display().to_string(),
+        }),
     })
 }
 
-/// What the calibration files established.
+/// The drill's calibration, from a file or made here.
+pub(super) struct Drill {
+    pub tool_t_tcp: Transform<Tool, Tcp>,
+    /// The gated residual: two-bit `|length_check_mm|`, detent `tip_rms_mm`.
+    pub rms_mm: f64,
+    /// The summary's account of it.
+    pub summary: Value,
+}
+
+/// What the calibration files established (`None`: `run` makes it).
 struct Calibration {
-    tool_t_tcp: Transform<Tool, Tcp>,
-    tool_rms_mm: f64,
-    /// `None`: `run` calibrates the base itself.
+    drill: Option<Drill>,
     base: Option<BaseCalibration>,
 }
 
@@ -279,14 +292,11 @@ fn calibration_objects(v: Value) -> Vec<Value> {
 
 /// The drill's calibration in `v`, if it has one: `tool_T_tcp` with its residual (two-bit:
 /// the length check, as the experiments gate it; detent: the tip pivot's RMS).
-fn drill_calibration(
-    v: &Value,
-    path: &Path,
-) -> anyhow::Result<Option<(Transform<Tool, Tcp>, f64)>> {
+fn drill_calibration(v: &Value, path: &Path) -> anyhow::Result<Option<Drill>> {
     if v.get("tool_T_tcp").is_none() {
         return Ok(None);
     }
-    let rms = match (v.get("length_check_mm"), v.get("tip_rms_mm")) {
+    let rms_mm = match (v.get("length_check_mm"), v.get("tip_rms_mm")) {
         (Some(_), _) => number(v, "length_check_mm", path)?.abs(),
         (None, Some(_)) => number(v, "tip_rms_mm", path)?,
         (None, None) => bail!(
@@ -294,7 +304,17 @@ fn drill_calibration(
             path.display()
         ),
     };
-    Ok(Some((matrix(v, "tool_T_tcp", path)?, rms)))
+    let tool_t_tcp: Transform<Tool, Tcp> = matrix(v, "tool_T_tcp", path)?;
+    Ok(Some(Drill {
+        tool_t_tcp,
+        rms_mm,
+        summary: json!({
+            "tool_T_tcp": tool_t_tcp.to_rows(),
+            "residual_mm": rms_mm,
+            "made_here": false,
+            "file": path.display().to_string(),
+        }),
+    }))
 }
 
 /// The base marker's calibration in `v`, if it has one.
@@ -327,17 +347,7 @@ fn read_calibration(paths: &[PathBuf]) -> anyhow::Result<Calibration> {
             once(&mut base, base_calibration(&v, path)?, "rob_T_base")?;
         }
     }
-    let Some((tool_t_tcp, tool_rms_mm)) = drill else {
-        bail!(
-            "no tool_T_tcp: run `otodrill calibrate two-bit` (or `detent`) and pass its output \
-             with --calibration"
-        );
-    };
-    Ok(Calibration {
-        tool_t_tcp,
-        tool_rms_mm,
-        base,
-    })
+    Ok(Calibration { drill, base })
 }
 
 /// The tracker's names of the drill's, the robot base's and the patient's markers.
@@ -460,7 +470,7 @@ fn facing(
     frames: &[TrackerFrame],
     markers: &[MarkerId; 3],
     reg: &Registration,
-    cal: &Calibration,
+    tool_t_tcp: &Transform<Tool, Tcp>,
     channel: &Channel,
 ) -> anyhow::Result<UnitQuaternion<f64>> {
     let img_t_tcp = frames
@@ -469,12 +479,7 @@ fn facing(
         .find_map(|f| {
             let tool = marker_pose(f, &markers[0])?;
             let pat = marker_pose(f, &markers[2])?;
-            Some(
-                reg.pat_t_img.inverse().isometry()
-                    * pat.inverse()
-                    * tool
-                    * cal.tool_t_tcp.isometry(),
-            )
+            Some(reg.pat_t_img.inverse().isometry() * pat.inverse() * tool * tool_t_tcp.isometry())
         })
         .context("no frame of the static recording saw the drill and the patient together")?;
     let roll_hint = img_t_tcp.rotation * Vector3::x();
@@ -483,12 +488,7 @@ fn facing(
 
 /// The valid pose of `id` in `frame`, `cam_T_marker`.
 fn marker_pose(frame: &TrackerFrame, id: &MarkerId) -> Option<Isometry3<f64>> {
-    frame
-        .markers
-        .iter()
-        .find(|m| &m.id == id)
-        .and_then(|m| m.pose.value())
-        .map(|p| *p.isometry())
+    frame.pose::<Cam>(id).map(|p| *p.isometry())
 }
 
 /// The system file's step limits, per loop cycle.
@@ -604,26 +604,27 @@ fn calibrate_base(
 }
 
 /// The procedure past its gates: the registration's, the drill's (`tool_rms_mm`) and the
-/// robot base's (`hand_eye_residual_mm`).
+/// robot base's (`hand_eye_residual_mm`). A step still to be made here (None) passes for now
+/// and is gated once it is measured.
 fn procedure(
-    reg: &Registration,
-    tool_rms_mm: f64,
-    hand_eye_residual_mm: f64,
+    reg: Option<&Registration>,
+    tool_rms_mm: Option<f64>,
+    hand_eye_residual_mm: Option<f64>,
 ) -> anyhow::Result<Procedure> {
     let mut p = Procedure::new(QualityGates::DEFAULT);
     p.handle(
         TimeUs(0),
         Event::Registration {
-            fre_mm: reg.fre_mm,
-            predicted_tre_mm: reg.predicted_tre_mm,
+            fre_mm: reg.map_or(0.0, |r| r.fre_mm),
+            predicted_tre_mm: reg.map_or(0.0, |r| r.predicted_tre_mm),
         },
     )
     .context("the registration does not pass its gate")?;
     p.handle(
         TimeUs(0),
         Event::Calibration {
-            rms_mm: tool_rms_mm,
-            hand_eye_residual_mm,
+            rms_mm: tool_rms_mm.unwrap_or(0.0),
+            hand_eye_residual_mm: hand_eye_residual_mm.unwrap_or(0.0),
         },
     )
     .context("the calibration does not pass its gate")?;
@@ -674,30 +675,35 @@ fn plan_message(t: &Trajectory) -> Message {
     )
 }
 
+/// The OpenIGTLink server, bound before the devices connect (a port in use fails early).
+fn bind_igtl(listen: &str) -> anyhow::Result<IgtlServer> {
+    let server = IgtlServer::bind(listen, ServerConfig::default())
+        .map_err(|e| anyhow::anyhow!("OpenIGTLink server: {e}"))?;
+    eprintln!("run: OpenIGTLink on {}", server.local_addr()?);
+    Ok(server)
+}
+
 impl Stream {
-    fn bind(
-        listen: &str,
+    /// The stream of the loop once the registration and the drill are known.
+    fn new(
+        server: IgtlServer,
         markers: &[MarkerId; 3],
         reg: &Registration,
-        cal: &Calibration,
+        drill: &Drill,
         t: &Trajectory,
-    ) -> anyhow::Result<Self> {
-        let server = IgtlServer::bind(listen, ServerConfig::default())
-            .map_err(|e| anyhow::anyhow!("OpenIGTLink server: {e}"))?;
-        let addr = server.local_addr()?;
-        eprintln!("run: OpenIGTLink on {addr}");
-        Ok(Self {
+    ) -> Self {
+        Self {
             server,
             unix_zero_s: 0.0,
             devices: markers
                 .clone()
                 .map(|m| format!("{}ToTracker", plus_name(&m.0))),
             markers: markers.clone(),
-            tool_t_tcp: *cal.tool_t_tcp.isometry(),
+            tool_t_tcp: *drill.tool_t_tcp.isometry(),
             ras_t_pat: ras_t_lps() * reg.pat_t_img.inverse().isometry(),
             plan: plan_message(t),
             next_plan: TimeUs(i64::MIN),
-        })
+        }
     }
 
     /// The loop's time zero is now.
@@ -830,7 +836,7 @@ fn summary(
     s: &RunSummary,
     lp: &ControlLoop,
     session: &Session,
-    base: &BaseCalibration,
+    setup: &Established,
     recording: &Path,
 ) -> Value {
     let transitions: Vec<Value> = lp
@@ -855,7 +861,9 @@ fn summary(
         "record_error": s.record_error,
         "operator_quit": s.stopped_by == Some("operator"),
         "transitions": transitions,
-        "rob_T_base": base_json(base),
+        "registration": setup.reg.summary,
+        "drill_calibration": setup.drill.summary,
+        "rob_T_base": base_json(&setup.base),
         "link": session.link.stats(),
         "last_device_error": session.link.last_error(),
         "igtl_messages_sent": session.stream.as_ref().map(|s| s.server.sent()),
@@ -867,8 +875,10 @@ struct Plan {
     cfg: SystemConfig,
     trajectory: Trajectory,
     channel: Channel,
-    reg: Registration,
+    /// From the files; what they leave out is made here ([`Self::guided`]).
+    reg: Option<Registration>,
     cal: Calibration,
+    guided: GuidedPlan,
     markers: [MarkerId; 3],
     operator: OperatorSpec,
     components: Components,
@@ -876,16 +886,20 @@ struct Plan {
     recording: PathBuf,
 }
 
-/// Reads and checks the inputs: the plan, the setup files, the gates, the flags. A base still
-/// to calibrate passes its gate here with a residual of zero; the measured one is gated in
-/// [`control_loop`].
+/// Reads and checks the inputs: the plan, the setup files and their gates, what the guided
+/// set-up needs, the flags.
 fn read_inputs(a: &Args) -> anyhow::Result<Plan> {
     let cfg = SystemConfig::load(&a.system)?;
     let trajectory = pick_trajectory(&a.plan, a.trajectory.as_deref())?;
     let channel = Channel::new(trajectory.entry_lps_mm, trajectory.target_lps_mm)
         .map_err(|e| anyhow::anyhow!("trajectory {:?}: {e}", trajectory.label))?;
-    let reg = read_registration(a.registration.as_deref())?;
+    let reg = a
+        .registration
+        .as_deref()
+        .map(read_registration)
+        .transpose()?;
     let cal = read_calibration(&a.calibration)?;
+    let guided = run_guided::plan(&a.guided, &cfg, reg.is_some(), cal.drill.is_some())?;
     let until = match a.duration_s {
         Some(d) => TimeUs(seconds("duration-s", d)?.as_micros() as i64),
         None => TimeUs(i64::MAX / 2),
@@ -898,8 +912,11 @@ fn read_inputs(a: &Args) -> anyhow::Result<Plan> {
             a.out.join("run.mcap")
         }
     };
-    let base_residual_mm = cal.base.as_ref().map_or(0.0, |b| b.residual_mm);
-    procedure(&reg, cal.tool_rms_mm, base_residual_mm)?;
+    procedure(
+        reg.as_ref(),
+        cal.drill.as_ref().map(|d| d.rms_mm),
+        cal.base.as_ref().map(|b| b.residual_mm),
+    )?;
     Ok(Plan {
         markers: role_markers(&cfg)?,
         operator: parse_operator(&a.operator)?,
@@ -909,43 +926,66 @@ fn read_inputs(a: &Args) -> anyhow::Result<Plan> {
         channel,
         reg,
         cal,
+        guided,
         until,
         recording,
     })
 }
 
+/// The set-up the loop runs with, every part from a file or made here.
+struct Established {
+    reg: Registration,
+    drill: Drill,
+    base: BaseCalibration,
+}
+
 /// The devices connected and the setup measured.
 struct Connected {
     link: Realtime,
-    stream: Option<Stream>,
-    base: BaseCalibration,
+    igtl: Option<IgtlServer>,
+    setup: Established,
     /// The static recording.
     frames: Vec<TrackerFrame>,
 }
 
-/// Connects the devices (and the OpenIGTLink server), waits for the robot, calibrates the
-/// robot base unless a file gave it, and records the tracker still.
-fn connect(a: &Args, p: &Plan) -> anyhow::Result<Connected> {
+/// The registration and the drill's calibration: the files', else made here (guided), gated.
+fn registration_and_drill(
+    link: &mut Realtime,
+    p: &mut Plan,
+) -> anyhow::Result<(Registration, Drill)> {
+    let (mut reg, mut drill) = (p.reg.take(), p.cal.drill.take());
+    if p.guided.needed() {
+        eprintln!("run: the robot answers and holds; the set-up with the pointer begins");
+        let (r, d) = run_guided::run(link, &p.guided, &p.trajectory.target_lps_mm)?;
+        reg = reg.or(r);
+        drill = drill.or(d);
+    }
+    let (Some(reg), Some(drill)) = (reg, drill) else {
+        bail!("the guided set-up left the registration or the drill's calibration unmade");
+    };
+    procedure(Some(&reg), Some(drill.rms_mm), None)?;
+    Ok((reg, drill))
+}
+
+/// Connects the devices (and binds the OpenIGTLink server), waits for the robot, makes what
+/// the files did not give (the pointer's steps, the robot base's calibration), and records
+/// the tracker still.
+fn connect(a: &Args, p: &mut Plan) -> anyhow::Result<Connected> {
     let spindle = Spindle::new(seconds("spin-up-s", a.spin_up_s)?.as_micros() as i64);
     let robot = connect_robot(&a.robot, &p.cfg)?;
     let tracker = connect_tracker(&a.tracker, &p.cfg, &system_dir(&a.system))?;
-    let stream = match a.igtl_port {
-        Some(port) => Some(Stream::bind(
-            &format!("{}:{port}", a.igtl_host),
-            &p.markers,
-            &p.reg,
-            &p.cal,
-            &p.trajectory,
-        )?),
+    let igtl = match a.igtl_port {
+        Some(port) => Some(bind_igtl(&format!("{}:{port}", a.igtl_host))?),
         None => None,
     };
     let mut link = Realtime::new(robot, tracker, spindle);
     link.handshake(seconds("connect-timeout-s", a.connect_timeout_s)?)
         .with_context(|| format!("waiting for the robot at {}", a.robot))?;
-    let base = match &p.cal.base {
-        Some(b) => b.clone(),
+    let (reg, drill) = registration_and_drill(&mut link, p)?;
+    let base = match p.cal.base.take() {
+        Some(b) => b,
         None => {
-            eprintln!("run: the robot answers; no rob_T_base given: calibrating the robot base");
+            eprintln!("run: no rob_T_base given: calibrating the robot base");
             let b = calibrate_base(&mut link, &p.cfg, &p.markers)?;
             eprintln!(
                 "run: rob_T_base calibrated, residual {:.3} mm",
@@ -958,21 +998,22 @@ fn connect(a: &Args, p: &Plan) -> anyhow::Result<Connected> {
     let frames = link.record_static(seconds("static-s", a.static_s)?);
     Ok(Connected {
         link,
-        stream,
-        base,
+        igtl,
+        setup: Established { reg, drill, base },
         frames,
     })
 }
 
-/// The loop for the plan and the base's calibration (its gate checked), with the fusion's
-/// noise and the drill's roll from `frames`.
+/// The loop for the plan and the set-up (the base's gate checked), with the fusion's noise
+/// and the drill's roll from `frames`.
 fn control_loop(
-    p: Plan,
-    base: &BaseCalibration,
+    p: &Plan,
+    setup: &Established,
     frames: &[TrackerFrame],
 ) -> anyhow::Result<ControlLoop> {
     let m = &p.markers;
-    let fusion = fusion_from_static(frames, m, &p.cal.tool_t_tcp, &p.cfg).with_context(|| {
+    let tool_t_tcp = setup.drill.tool_t_tcp;
+    let fusion = fusion_from_static(frames, m, &tool_t_tcp, &p.cfg).with_context(|| {
         format!(
             "the tracker saw the drill ({}) and the robot base ({}) together in fewer than two of \
              {} frames of the static recording",
@@ -981,32 +1022,46 @@ fn control_loop(
             frames.len()
         )
     })?;
-    let setup = Setup {
-        tool_t_tcp: p.cal.tool_t_tcp,
-        rob_t_base: base.rob_t_base,
-        pat_t_img: p.reg.pat_t_img,
+    let reg = &setup.reg;
+    let loop_setup = Setup {
+        tool_t_tcp,
+        rob_t_base: setup.base.rob_t_base,
+        pat_t_img: reg.pat_t_img,
         markers: m.clone(),
         channel: p.channel,
-        img_r_tcp: facing(frames, m, &p.reg, &p.cal, &p.channel)?,
+        img_r_tcp: facing(frames, m, reg, &tool_t_tcp, &p.channel)?,
     };
     let config = loop_config(&p.cfg, fusion.with(p.components));
-    let procedure = procedure(&p.reg, p.cal.tool_rms_mm, base.residual_mm)?;
-    Ok(ControlLoop::new(config, setup, procedure)?)
+    let procedure = procedure(
+        Some(reg),
+        Some(setup.drill.rms_mm),
+        Some(setup.base.residual_mm),
+    )?;
+    Ok(ControlLoop::new(config, loop_setup, procedure)?)
 }
 
 pub fn run(a: Args) -> anyhow::Result<()> {
-    let plan = read_inputs(&a)?;
+    let mut plan = read_inputs(&a)?;
     let Connected {
         link,
-        stream,
-        base,
+        igtl,
+        setup,
         frames,
-    } = connect(&a, &plan)?;
+    } = connect(&a, &mut plan)?;
     let mut op = operator(&plan.operator)?;
     let (until, recording) = (plan.until, plan.recording.clone());
     let line = (plan.trajectory.entry_lps_mm, plan.trajectory.target_lps_mm);
-    let mut lp = control_loop(plan, &base, &frames)?;
+    let mut lp = control_loop(&plan, &setup, &frames)?;
     let mut recorder = Recorder::create(&recording, lp.config(), lp.setup(), lp.procedure())?;
+    let stream = igtl.map(|server| {
+        Stream::new(
+            server,
+            &plan.markers,
+            &setup.reg,
+            &setup.drill,
+            &plan.trajectory,
+        )
+    });
     let mut session = Session { link, stream };
     eprintln!("run: {} frames recorded; the loop runs", frames.len());
     session.link.begin();
@@ -1025,7 +1080,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     drop(op);
     session.link.finish();
     let finished = recorder.finish();
-    output::print(&summary(&s, &lp, &session, &base, &recording))?;
+    output::print(&summary(&s, &lp, &session, &setup, &recording))?;
     finished.context("finishing the recording")?;
     if let Some(e) = &s.record_error {
         bail!("the recording stopped early: {e}");
