@@ -26,11 +26,12 @@ use std::time::{Duration, Instant};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use otodrill_devices::MarkerId;
 use otodrill_drivers::igtl::IgtlClient;
-use otodrill_formats::markups::{Trajectory, write_plan};
+use otodrill_formats::markups::{Fiducial, Trajectory, write_fiducials, write_plan};
 use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
-use otodrill_geometry::frames::{Base, Rob, Tcp, Tool};
+use otodrill_geometry::frames::{Base, Img, Pat, Rob, Tcp, Tool};
 use otodrill_protocols::igtl::{Body, DecoderConfig};
+use otodrill_world::phantom::lateral_block_from;
 use otodrill_world::world::World;
 use serde_json::{Value, json};
 
@@ -89,11 +90,21 @@ struct Files {
     calibration: PathBuf,
     /// The drill's calibration alone (no `rob_T_base`: `run` calibrates the base itself).
     drill_calibration: PathBuf,
+    /// `rob_T_base` alone (no `tool_T_tcp`: `run` calibrates the drill with the pointer).
+    base_calibration: PathBuf,
+    /// The lateral block's spheres in image coordinates (a markups file, S1..S5), for a
+    /// registration made by touching them (`sim world --phantom lateral --assistant`).
+    fiducials: PathBuf,
+    /// The truth: `img_T_pat` and `tool_T_tcp`.
+    img_t_pat: Isometry3<f64>,
+    tool_t_tcp: Isometry3<f64>,
 }
 
 fn files() -> Files {
     let cfg = SystemConfig::load("hannover").unwrap();
-    let world = World::from_system(&cfg, 1).unwrap();
+    let mut world = World::from_system(&cfg, 1).unwrap();
+    let block = lateral_block_from(&cfg.sim.phantoms.lateral);
+    world.mount(block.clone());
     let cam_t_pat = world.truth(&MarkerId("patient".into())).unwrap();
     let img_t_pat = Isometry3::from_parts(
         Translation3::new(40.0, -25.0, 60.0),
@@ -156,6 +167,19 @@ fn files() -> Files {
     ]);
     let calibration = write(&dir, "calibration.json", &cal.to_string());
     let drill_calibration = write(&dir, "drill.json", &drill.to_string());
+    let base_calibration = write(&dir, "base.json", &cal[1].to_string());
+    let pat_t_block = world.phantom().unwrap().pat_t_block;
+    let spheres: Vec<Fiducial> = block
+        .spheres
+        .iter()
+        .enumerate()
+        .map(|(k, p)| Fiducial {
+            label: format!("S{}", k + 1),
+            position_lps_mm: img_t_pat * pat_t_block * p,
+        })
+        .collect();
+    let fiducials = dir.join("spheres.mrk.json");
+    write_fiducials(&fiducials, "spheres", &spheres).unwrap();
     Files {
         _dir: d,
         dir,
@@ -163,6 +187,22 @@ fn files() -> Files {
         registration,
         calibration,
         drill_calibration,
+        base_calibration,
+        fiducials,
+        img_t_pat,
+        tool_t_tcp: scene.tool_t_tcp,
+    }
+}
+
+impl Files {
+    /// The set-up flags of `--registration` and `calibration`.
+    fn from_files<'a>(&'a self, calibration: &'a Path) -> [&'a str; 4] {
+        [
+            "--registration",
+            s(&self.registration),
+            "--calibration",
+            s(calibration),
+        ]
     }
 }
 
@@ -181,16 +221,16 @@ fn ports() -> Ports {
     }
 }
 
-/// Starts `otodrill run` with `calibration` (it binds and waits for the robot), then the
-/// simulated world (which runs until the test stops it).
+/// Starts `otodrill run` with the set-up flags `setup` (it binds and waits for the robot),
+/// then the simulated world with the flags `world` (it runs until the test stops it).
 fn start(
     f: &Files,
-    calibration: &Path,
+    setup: &[&str],
     p: &Ports,
-    duration_s: &str,
-    record: &Path,
+    (duration_s, record): (&str, &Path),
+    world: &[&str],
 ) -> (Child, Child) {
-    let args: Vec<String> = [
+    let mut args: Vec<String> = [
         "run",
         "--system",
         "hannover",
@@ -198,10 +238,6 @@ fn start(
         s(&f.plan),
         "--trajectory",
         "T1",
-        "--registration",
-        s(&f.registration),
-        "--calibration",
-        s(calibration),
         "--robot",
         &format!("kuka-rsi://127.0.0.1:{}", p.robot),
         "--tracker",
@@ -224,9 +260,10 @@ fn start(
     .iter()
     .map(|a| a.to_string())
     .collect();
+    args.extend(setup.iter().map(|a| a.to_string()));
     let run = spawn(&args);
     std::thread::sleep(Duration::from_millis(300));
-    let sim: Vec<String> = [
+    let mut sim: Vec<String> = [
         "sim",
         "world",
         "--system",
@@ -236,11 +273,12 @@ fn start(
         "--tracker",
         &format!("127.0.0.1:{}", p.tracker),
         "--duration-s",
-        "60",
+        "90",
     ]
     .iter()
     .map(|a| a.to_string())
     .collect();
+    sim.extend(world.iter().map(|a| a.to_string()));
     (run, spawn(&sim))
 }
 
@@ -302,7 +340,7 @@ fn run_drives_the_simulated_kuka_in_real_time_records_and_streams() {
     let f = files();
     let p = ports();
     let record = f.dir.join("run.mcap");
-    let (mut run, sim) = start(&f, &f.calibration, &p, "4", &record);
+    let (mut run, sim) = start(&f, &f.from_files(&f.calibration), &p, ("4", &record), &[]);
     let devices = igtl_devices(p.igtl, &mut run);
     let out = summary_of(run);
     let sim_err = stop(sim);
@@ -335,7 +373,8 @@ fn without_rob_t_base_run_calibrates_the_robot_base_itself_then_drills() {
     let p = ports();
     let record = f.dir.join("calibrated.mcap");
     let t0 = Instant::now();
-    let (run, sim) = start(&f, &f.drill_calibration, &p, "4", &record);
+    let setup = f.from_files(&f.drill_calibration);
+    let (run, sim) = start(&f, &setup, &p, ("4", &record), &[]);
     let out = summary_of(run);
     let took = t0.elapsed();
     let sim_err = stop(sim);
@@ -385,13 +424,95 @@ fn without_rob_t_base_run_calibrates_the_robot_base_itself_then_drills() {
     assert_eq!(replay["cycles"], out["cycles"]);
 }
 
+/// The transitions' time of the first entry into `state`, s.
+fn entered(out: &Value, state: &str) -> Option<f64> {
+    out["transitions"]
+        .as_array()?
+        .iter()
+        .find(|t| t["to"] == state)?["at_s"]
+        .as_f64()
+}
+
+/// Without a registration or a drill calibration, `run` prompts for the pointer's steps and
+/// takes them from the tracker stream while the simulated assistant of `sim world` does them
+/// (pivot, the five spheres, the two bits: about 32 s), registers, calibrates, then aligns and
+/// drills. The registration and `tool_T_tcp` it made are compared with the world's truth.
+#[test]
+fn without_setup_files_run_guides_the_pointer_steps_then_drills() {
+    let _one = one_at_a_time();
+    let f = files();
+    let p = ports();
+    let record = f.dir.join("guided.mcap");
+    let setup = [
+        "--fiducials",
+        s(&f.fiducials),
+        "--bit-lengths-mm",
+        "40,55,60",
+        "--calibration",
+        s(&f.base_calibration),
+        "--capture-timeout-s",
+        "30",
+    ];
+    let world = [
+        "--phantom",
+        "lateral",
+        "--assistant",
+        "--assistant-start-s",
+        "0.5",
+    ];
+    let (run, sim) = start(&f, &setup, &p, ("3", &record), &world);
+    let out = summary_of(run);
+    let sim_err = stop(sim);
+    let reg = &out["registration"];
+    assert_eq!(reg["made_here"], true, "{out:#}");
+    assert_eq!(
+        reg["fiducials"],
+        json!(["S1", "S2", "S3", "S4", "S5"]),
+        "{out:#}"
+    );
+    assert!(reg["fre_rms_mm"].as_f64().unwrap() < 0.6, "{reg:#}");
+    let rows: [[f64; 4]; 4] = serde_json::from_value(reg["matrix"].clone()).unwrap();
+    let img_t_pat = Transform::<Img, Pat>::from_rows(&rows).unwrap();
+    // At the plan's target (20 mm below the drill's tip): the registration's error there.
+    let plan = otodrill_formats::markups::read_plan(&f.plan).unwrap();
+    let target = plan.iter().find(|t| t.label == "T1").unwrap().target_lps_mm;
+    let at = f.img_t_pat.inverse() * target;
+    let tre = (img_t_pat.transform_point(&at) - target).norm();
+    // The bounds of the virtual-time tests of the same steps (crates/experiments/tests/
+    // guided.rs: the tracker's bias through the pointer puts the registration up to 1.35 mm
+    // and the two-bit tip up to 1.1 mm off over 24 seeds); a wrong capture is millimetres off.
+    assert!(
+        tre < 1.6,
+        "the registration is {tre} mm off at the target: {reg:#}"
+    );
+    let drill = &out["drill_calibration"];
+    assert_eq!(
+        (&drill["made_here"], &drill["method"]),
+        (&json!(true), &json!("two-bit")),
+        "{out:#}"
+    );
+    let rows: [[f64; 4]; 4] = serde_json::from_value(drill["tool_T_tcp"].clone()).unwrap();
+    let tool_t_tcp = Transform::<Tool, Tcp>::from_rows(&rows).unwrap();
+    let tip = (tool_t_tcp.translation_mm() - f.tool_t_tcp.translation.vector).norm();
+    assert!(tip < 1.5, "the drill's tip is {tip} mm off: {drill:#}");
+    eprintln!("guided set-up: TRE {tre:.3} mm, drill tip {tip:.3} mm; {reg:#} {drill:#}");
+    assert!(out["stopped_by"].is_null(), "{out:#}\n{sim_err}");
+    assert_eq!(out["link"]["missed_handshakes"], 0, "{out:#}");
+    assert!(
+        entered(&out, "drilling").is_some(),
+        "it never drilled: {out:#}"
+    );
+    let replay = ok_json(&["replay", s(&record)]);
+    assert_eq!(replay["identical"], true, "{replay:#}");
+}
+
 #[test]
 fn killing_the_simulators_stops_the_run_on_the_robot_link() {
     let _one = one_at_a_time();
     let f = files();
     let p = ports();
     let record = f.dir.join("killed.mcap");
-    let (run, sim) = start(&f, &f.calibration, &p, "10", &record);
+    let (run, sim) = start(&f, &f.from_files(&f.calibration), &p, ("10", &record), &[]);
     // The handshake, the 1 s static recording, and a second of the loop.
     std::thread::sleep(Duration::from_millis(2_500));
     let _ = stop(sim);
@@ -420,9 +541,19 @@ fn missing_setup_files_name_the_command_that_makes_them() {
         "dtrack://127.0.0.1:1",
     ];
     fails_with(&common, "otodrill register");
+    let mut guided = common.to_vec();
+    guided.extend(["--fiducials", s(&f.plan)]);
+    fails_with(&guided, "no \"Fiducial\" markup");
     let mut args = common.to_vec();
     args.extend(["--registration", s(&f.registration)]);
     fails_with(&args, "otodrill calibrate two-bit");
+    fails_with(&args, "--bit-lengths-mm SHORT,LONG,DRILL");
+    let mut detent = args.clone();
+    detent.extend(["--drill-calibration", "detent"]);
+    fails_with(&detent, "no tool with role \"detent\"");
+    let mut lengths = args.clone();
+    lengths.extend(["--bit-lengths-mm", "40,55"]);
+    fails_with(&lengths, "three numbers");
     let mut bad = args.clone();
     bad.extend(["--trajectory", "T9"]);
     fails_with(&bad, "no trajectory \"T9\"");

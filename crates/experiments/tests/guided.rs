@@ -19,7 +19,26 @@ use otodrill_world::phantom::{Block, lateral_block_from};
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::{DRILL_LENGTH_MM, World};
 
-const SEED: u64 = 11;
+/// The world's seed; `GUIDED_SEED` overrides it (to see the spread over seeds).
+fn seed() -> u64 {
+    std::env::var("GUIDED_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(11)
+}
+
+/// The bounds on what the guided set-up measures. The tracker's error (0.26 mm RMS a marker,
+/// mostly a bias that changes slowly over the volume) tilts the pointer's apparent pose, and
+/// its tip 120 mm away moves more: over seeds 1 to 24 the registration is 0.2 to 1.2 mm off on
+/// average over the block's 24 hole targets (0.3 to 1.35 mm at the worst hole), about what
+/// the experiments' scripted touches give for the same seeds (0.06 to 0.9 mm mean, four
+/// orientations a sphere), and the two-bit drill tip 0.1 to 1.1 mm off (detent: up to
+/// 0.3 mm). A wrong sphere, a rest taken while arriving or a ball taken twice is several
+/// millimetres off.
+const WORST_TARGET_MM: f64 = 1.6;
+const MEAN_TARGET_MM: f64 = 1.3;
+const DRILL_TIP_MM: f64 = 1.5;
+const DRILL_AXIS_DEG: f64 = 2.0;
 
 fn bodies(cfg: &SystemConfig) -> Bodies {
     let id = |r| cfg.tool(r).map(|t| MarkerId(t.name.clone()));
@@ -48,10 +67,10 @@ fn fiducials(block: &Block) -> Vec<Fiducial> {
 /// The world of `system` with the lateral block mounted and the assistant's set-up script
 /// from 0.5 s.
 fn world(cfg: &SystemConfig, drill: DrillCalibration) -> (SharedWorld, Block, TimeUs) {
-    let mut w = World::from_system(cfg, SEED).unwrap();
+    let mut w = World::from_system(cfg, seed()).unwrap();
     let block = lateral_block_from(&cfg.sim.phantoms.lateral);
     w.mount(block.clone());
-    let a = Assistant::setup_script(TimeUs(500_000), &block, drill, SEED);
+    let a = Assistant::setup_script(TimeUs(500_000), &block, drill, seed());
     let end = a.end();
     w.set_assistant(Some(a));
     (SharedWorld::new(w), block, end)
@@ -92,7 +111,7 @@ fn guided_setup(system: &str, wire: Wire) {
     let reg = capture::register_touched(&fids, &touched, &targets).unwrap();
     // The truth: image (block) coordinates of the patient's frame.
     let pat_t_block = st.world().phantom().unwrap().pat_t_block;
-    let worst_target = targets
+    let errors: Vec<f64> = targets
         .iter()
         .map(|t| {
             (reg.registration
@@ -101,15 +120,17 @@ fn guided_setup(system: &str, wire: Wire) {
                 - t)
                 .norm()
         })
-        .fold(0.0, f64::max);
+        .collect();
+    let worst_target = errors.iter().copied().fold(0.0, f64::max);
+    let mean_target = errors.iter().sum::<f64>() / errors.len() as f64;
     assert!(
         reg.registration.fre_rms_mm < 0.6,
         "{system}: FRE {}",
         reg.registration.fre_rms_mm
     );
     assert!(
-        worst_target < 0.8,
-        "{system}: the registration is {worst_target} mm off"
+        worst_target < WORST_TARGET_MM && mean_target < MEAN_TARGET_MM,
+        "{system}: the registration is {mean_target} mm off on average, {worst_target} at worst"
     );
 
     let truth = Transform::<Tool, Tcp>::from_isometry(st.world().scene().tool_t_tcp);
@@ -120,7 +141,8 @@ fn guided_setup(system: &str, wire: Wire) {
                 long_bit_mm: long_mm,
                 drill_mm: DRILL_LENGTH_MM,
             };
-            capture::two_bit(&mut st, &b, &tip, &lengths, &c, &mut say)
+            let leave = touched.last().unwrap().at_cam;
+            capture::two_bit(&mut st, &b, (&tip, leave), &lengths, &c, &mut say)
                 .unwrap()
                 .tool_t_tcp
         }
@@ -132,7 +154,7 @@ fn guided_setup(system: &str, wire: Wire) {
     };
     let (tip_mm, axis_deg) = drill_error(&tool_t_tcp, &truth);
     assert!(
-        tip_mm < 0.8 && axis_deg < 2.0,
+        tip_mm < DRILL_TIP_MM && axis_deg < DRILL_AXIS_DEG,
         "{system}: drill {tip_mm} mm, {axis_deg}°"
     );
     // Each step was taken while the assistant did it: all before the script's end.
@@ -169,7 +191,7 @@ fn vanderbilt_registers_and_calibrates_the_detent_over_the_ndi_protocol() {
 #[test]
 fn a_wrong_sphere_is_refused_and_asked_for_again() {
     let cfg = SystemConfig::load("hannover").unwrap();
-    let mut w = World::from_system(&cfg, SEED).unwrap();
+    let mut w = World::from_system(&cfg, seed()).unwrap();
     let block = lateral_block_from(&cfg.sim.phantoms.lateral);
     w.mount(block.clone());
     let touch = |k: usize| Act::Touch {
@@ -185,7 +207,7 @@ fn a_wrong_sphere_is_refused_and_asked_for_again() {
         acts.extend([Act::Away { s: 0.5 }, touch(k)]);
     }
     acts.push(Act::Away { s: 0.5 });
-    w.set_assistant(Some(Assistant::new(TimeUs(500_000), acts, SEED)));
+    w.set_assistant(Some(Assistant::new(TimeUs(500_000), acts, seed())));
     let shared = SharedWorld::new(w);
     let mut link = open_link(&cfg, &shared, Wire::Direct).unwrap();
     let mut st = station(link.as_mut(), &cfg).unwrap();

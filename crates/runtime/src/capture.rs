@@ -444,10 +444,11 @@ fn expected(fids: &[Fiducial], touched: &[Point3<f64>], next: &Fiducial) -> Opti
     )
 }
 
-/// Prompts for each fiducial (image coordinates, LPS) in turn and takes the pointer's rest on it (patient frame). The
-/// first rest must leave the divot, each later one the fiducial before; from the fourth on, a
-/// rest farther than [`CaptureConfig::order_tolerance_mm`] from where the others put it is
-/// refused (a wrong sphere) and the prompt repeats.
+/// Prompts for each fiducial (image coordinates, LPS) in turn and takes the pointer's rest on
+/// it (its `point` in the patient's frame). The first rest must leave the divot, each later
+/// one the fiducial before; from the fourth on, a rest farther than
+/// [`CaptureConfig::order_tolerance_mm`] from where the others put it is refused (a wrong
+/// sphere) and the prompt repeats.
 pub fn touch_fiducials(
     h: &mut dyn Hold,
     b: &Bodies,
@@ -455,8 +456,8 @@ pub fn touch_fiducials(
     fids: &[Fiducial],
     cfg: &CaptureConfig,
     say: &mut dyn FnMut(&str),
-) -> Result<Vec<Point3<f64>>, CaptureError> {
-    let mut touched: Vec<Point3<f64>> = Vec::new();
+) -> Result<Vec<Rest>, CaptureError> {
+    let mut touched: Vec<Rest> = Vec::new();
     let mut leave = Some(tip.divot_cam);
     while let Some(next) = fids.get(touched.len()) {
         let k = touched.len() + 1;
@@ -468,7 +469,8 @@ pub fn touch_fiducials(
         let step = format!("touching fiducial {}", next.label);
         let rest = rest_on::<Pat>(h, b, &b.patient, tip, leave, cfg, &step)?;
         leave = Some(rest.at_cam);
-        if let Some(e) = expected(fids, &touched, next) {
+        let points: Vec<Point3<f64>> = touched.iter().map(|r| r.point).collect();
+        if let Some(e) = expected(fids, &points, next) {
             let off = (rest.point - e).norm();
             if off > cfg.order_tolerance_mm {
                 say(&format!(
@@ -482,7 +484,7 @@ pub fn touch_fiducials(
             "{}: {} frames, scatter {:.2} mm",
             next.label, rest.samples, rest.scatter_rms_mm
         ));
-        touched.push(rest.point);
+        touched.push(rest);
     }
     Ok(touched)
 }
@@ -497,14 +499,16 @@ pub struct TouchedRegistration {
     pub predicted_tre_mm: Vec<f64>,
 }
 
-/// `img_T_pat` from the image fiducials and the touched points (same order), with the TRE
+/// `img_T_pat` from the image fiducials and the rests on them (same order), with the TRE
 /// predicted at `targets_img`.
 pub fn register_touched(
     fids: &[Fiducial],
-    touched: &[Point3<f64>],
+    rests: &[Rest],
     targets_img: &[Point3<f64>],
 ) -> Result<TouchedRegistration, CaptureError> {
     let img: Vec<Point3<f64>> = fids.iter().map(|f| f.position_lps_mm).collect();
+    let touched: Vec<Point3<f64>> = rests.iter().map(|r| r.point).collect();
+    let touched = &touched[..];
     let registration = register::<Img, Pat>(&img, touched, None)?;
     let fle_mm = fle_from_fre(registration.fre_rms_mm, img.len())?;
     let pat_t_img = registration.fixed_t_moving.inverse();
@@ -520,16 +524,17 @@ pub fn register_touched(
 }
 
 /// The Hannover two-bit calibration (sec. 4.3), guided: the pointer rests on the short bit's
-/// ball in the drill holder, then on the long bit's (tool frame).
+/// ball in the drill holder, then on the long bit's (tool frame). The first rest must leave
+/// `leave` (camera frame: where the pointer was captured last, a fiducial or the divot).
 pub fn two_bit(
     h: &mut dyn Hold,
     b: &Bodies,
-    tip: &PointerTip,
+    (tip, leave): (&PointerTip, Point3<f64>),
     lengths: &BitLengths,
     cfg: &CaptureConfig,
     say: &mut dyn FnMut(&str),
 ) -> Result<TwoBitResult, CaptureError> {
-    let mut leave = None;
+    let mut leave = Some(leave);
     let mut balls = Vec::new();
     for (bit, mm) in [
         ("short", lengths.short_bit_mm),

@@ -1,9 +1,10 @@
-//! `otodrill run --system FILE --plan FILE --registration FILE --calibration FILE...
+//! `otodrill run --system FILE --plan FILE [--registration FILE] [--calibration FILE...]
 //! --robot URL --tracker URL`: the loop in real time against real devices (issue 5, item 8),
 //! recorded to MCAP, optionally streamed to 3D Slicer over OpenIGTLink. See docs/run.md.
 //!
 //! Setup, in order: the devices connect, the robot's first message arrives (the robot holds),
-//! the robot base is calibrated by turning the TCP through a few poses unless the calibration
+//! the pointer's steps make what the files do not give (the registration, `tool_T_tcp`;
+//! [`super::run_guided`]), the robot base is calibrated by turning the TCP through a few poses unless the calibration
 //! files give `rob_T_base`, the tracker is recorded still for `--static-s` (the fusion's R, and
 //! the drill's roll about its axis), then the loop runs from time zero until the procedure is
 //! done or faulted, or `--duration-s`, or the operator quits; the robot is then told to stop.
@@ -76,8 +77,12 @@ the two outputs. Without rob_T_base, run calibrates the robot base itself once t
 it turns the drill about its tip through 6 orientations (up to 7 degrees, at the system's step \
 limits; about 12 s on Hannover), records the robot's poses and the drill and base markers at \
 rest, solves hand-eye and gates the residual (2 mm); the summary's rob_T_base says so. Keep the \
-drill clear of the patient and both markers in view. The registration and tool_T_tcp need a \
-pointer and are not made here: a missing one is an error that names the command producing it.
+drill clear of the patient and both markers in view. Without --registration (give --fiducials) \
+or without tool_T_tcp (two-bit: give --bit-lengths-mm; detent where the system has a detent \
+marker), run prompts on stderr for the pointer's steps once the robot answers and takes them \
+from the tracker stream: the pointer pivoted in a divot, each fiducial touched and held still \
+for a second, the two bits' balls touched or the detent pivoted on the drill's tip and shaft \
+(docs/run.md).
 
 --operator script:SPEED_MM_S holds the hold-to-run control from the start at that speed; \
 --operator keyboard reads the terminal (j/down advance, k/up back, held keys repeat; +/- speed; \

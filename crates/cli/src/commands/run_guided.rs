@@ -97,8 +97,9 @@ fn read_image_fiducials(path: &Path) -> anyhow::Result<Vec<Fiducial>> {
 fn bit_lengths(text: Option<&str>) -> anyhow::Result<BitLengths> {
     let Some(text) = text else {
         bail!(
-            "a two-bit calibration made here needs --bit-lengths-mm SHORT,LONG,DRILL (the bits' \
-             ball centres and the drill's tip from the holder's reference face)"
+            "no tool_T_tcp: pass the output of `otodrill calibrate two-bit` (or `detent`) with \
+             --calibration, or give --bit-lengths-mm SHORT,LONG,DRILL (the bits' ball centres \
+             and the drill's tip from the holder's reference face) to calibrate it here"
         );
     };
     let v: Vec<f64> = text
@@ -221,12 +222,12 @@ fn drill(
     h: &mut dyn Hold,
     g: &GuidedPlan,
     m: Method,
-    tip: Option<&PointerTip>,
+    pointer: Option<(&PointerTip, Point3<f64>)>,
 ) -> anyhow::Result<Drill> {
     let (b, cfg, out) = (&g.bodies, &g.cfg, &mut say);
-    Ok(match (m, tip) {
-        (Method::TwoBit(lengths), Some(tip)) => {
-            let r = capture::two_bit(h, b, tip, &lengths, cfg, out)?;
+    Ok(match (m, pointer) {
+        (Method::TwoBit(lengths), Some((tip, leave))) => {
+            let r = capture::two_bit(h, b, (tip, leave), &lengths, cfg, out)?;
             Drill {
                 tool_t_tcp: r.tool_t_tcp,
                 rms_mm: r.length_check_mm.abs(),
@@ -271,9 +272,12 @@ pub(super) fn run(
         true => Some(capture::pivot_pointer(h, &g.bodies, &g.cfg, &mut say)?),
         false => None,
     };
+    // Where the pointer was captured last: a step must see it leave first.
+    let mut last = tip.as_ref().map(|t| t.divot_cam);
     let reg = match (&g.fiducials, &tip) {
         (Some(fids), Some(tip)) => {
             let touched = capture::touch_fiducials(h, &g.bodies, tip, fids, &g.cfg, &mut say)?;
+            last = touched.last().map(|r| r.at_cam).or(last);
             let r = capture::register_touched(fids, &touched, &[*target_img])?;
             say(&format!(
                 "registered: FRE {:.2} mm, predicted TRE at the target {:.2} mm",
@@ -284,7 +288,7 @@ pub(super) fn run(
         _ => None,
     };
     let drill = match g.method {
-        Some(m) => Some(drill(h, g, m, tip.as_ref())?),
+        Some(m) => Some(drill(h, g, m, tip.as_ref().zip(last))?),
         None => None,
     };
     Ok((reg, drill))
