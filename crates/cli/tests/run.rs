@@ -196,7 +196,7 @@ fn files() -> Files {
 
 impl Files {
     /// The set-up flags of `--registration` and `calibration`.
-    fn from_files<'a>(&'a self, calibration: &'a Path) -> [&'a str; 4] {
+    fn setup_files<'a>(&'a self, calibration: &'a Path) -> [&'a str; 4] {
         [
             "--registration",
             s(&self.registration),
@@ -340,7 +340,7 @@ fn run_drives_the_simulated_kuka_in_real_time_records_and_streams() {
     let f = files();
     let p = ports();
     let record = f.dir.join("run.mcap");
-    let (mut run, sim) = start(&f, &f.from_files(&f.calibration), &p, ("4", &record), &[]);
+    let (mut run, sim) = start(&f, &f.setup_files(&f.calibration), &p, ("4", &record), &[]);
     let devices = igtl_devices(p.igtl, &mut run);
     let out = summary_of(run);
     let sim_err = stop(sim);
@@ -373,7 +373,7 @@ fn without_rob_t_base_run_calibrates_the_robot_base_itself_then_drills() {
     let p = ports();
     let record = f.dir.join("calibrated.mcap");
     let t0 = Instant::now();
-    let setup = f.from_files(&f.drill_calibration);
+    let setup = f.setup_files(&f.drill_calibration);
     let (run, sim) = start(&f, &setup, &p, ("4", &record), &[]);
     let out = summary_of(run);
     let took = t0.elapsed();
@@ -512,7 +512,7 @@ fn killing_the_simulators_stops_the_run_on_the_robot_link() {
     let f = files();
     let p = ports();
     let record = f.dir.join("killed.mcap");
-    let (run, sim) = start(&f, &f.from_files(&f.calibration), &p, ("10", &record), &[]);
+    let (run, sim) = start(&f, &f.setup_files(&f.calibration), &p, ("10", &record), &[]);
     // The handshake, the 1 s static recording, and a second of the loop.
     std::thread::sleep(Duration::from_millis(2_500));
     let _ = stop(sim);
