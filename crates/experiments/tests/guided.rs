@@ -29,8 +29,8 @@ fn seed() -> u64 {
 
 /// The bounds on what the guided set-up measures. The tracker's error (0.26 mm RMS a marker,
 /// mostly a bias that changes slowly over the volume) tilts the pointer's apparent pose, and
-/// its tip 120 mm away moves more: over seeds 1 to 24 the registration is 0.2 to 1.2 mm off on
-/// average over the block's 24 hole targets (0.3 to 1.35 mm at the worst hole), about what
+/// its tip 120 mm away moves more: over seeds 1 to 24 the registration is 0.1 to 1.2 mm off on
+/// average over the block's 24 hole targets (0.2 to 1.35 mm at the worst hole), about what
 /// the experiments' scripted touches give for the same seeds (0.06 to 0.9 mm mean, four
 /// orientations a sphere), and the two-bit drill tip 0.1 to 1.1 mm off (detent: up to
 /// 0.3 mm). A wrong sphere, a rest taken while arriving or a ball taken twice is several
@@ -169,7 +169,7 @@ fn guided_setup(system: &str, wire: Wire) {
         .count();
     assert_eq!(prompts, fids.len(), "{said:#?}");
     eprintln!(
-        "{system}: FRE {:.3} mm, worst target {worst_target:.3} mm, drill tip {tip_mm:.3} mm, \
+        "{system}: FRE {:.3} mm, mean target {mean_target:.3} mm, worst target {worst_target:.3} mm, drill tip {tip_mm:.3} mm, \
          axis {axis_deg:.2}°, done at {done}",
         reg.registration.fre_rms_mm
     );
