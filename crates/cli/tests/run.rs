@@ -506,6 +506,37 @@ fn without_setup_files_run_guides_the_pointer_steps_then_drills() {
     assert_eq!(replay["identical"], true, "{replay:#}");
 }
 
+/// A robot that falls silent while the operator works with the pointer ends the set-up at
+/// once, with an error saying so (the robot held meanwhile: nothing moved).
+#[test]
+fn a_silent_robot_ends_the_guided_set_up() {
+    let _one = one_at_a_time();
+    let f = files();
+    let p = ports();
+    let record = f.dir.join("never.mcap");
+    let setup = [
+        "--fiducials",
+        s(&f.fiducials),
+        "--bit-lengths-mm",
+        "40,55,60",
+    ];
+    let world = ["--phantom", "lateral", "--assistant"];
+    let (run, sim) = start(&f, &setup, &p, ("3", &record), &world);
+    std::thread::sleep(Duration::from_millis(2_500));
+    let _ = stop(sim);
+    let t0 = Instant::now();
+    let out = run.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stderr}");
+    assert!(
+        t0.elapsed() < Duration::from_secs(2),
+        "it ended soon: {stderr}"
+    );
+    assert!(stderr.contains("pivot the pointer"), "{stderr}");
+    assert!(stderr.contains("the robot has sent nothing"), "{stderr}");
+    assert!(!record.exists(), "no loop, no recording");
+}
+
 #[test]
 fn killing_the_simulators_stops_the_run_on_the_robot_link() {
     let _one = one_at_a_time();

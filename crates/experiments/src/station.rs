@@ -11,7 +11,7 @@ use otodrill_algorithms::control::steps_within;
 use otodrill_devices::{RobotCommand, RobotState, TimeUs, TrackerFrame};
 use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Base, Ee};
-use otodrill_runtime::capture::Hold;
+use otodrill_runtime::capture::{CaptureError, Hold};
 use otodrill_runtime::link::{Link, WireFaults};
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
@@ -34,9 +34,9 @@ const HOLD_US: i64 = 100_000;
 
 /// The guided set-up steps (`otodrill_runtime::capture`) in virtual time.
 impl Hold for Station<'_> {
-    fn hold(&mut self) -> (TimeUs, Vec<TrackerFrame>) {
+    fn hold(&mut self) -> Result<(TimeUs, Vec<TrackerFrame>), CaptureError> {
         let frames = self.record(HOLD_US);
-        (self.now, frames)
+        Ok((self.now, frames))
     }
 }
 

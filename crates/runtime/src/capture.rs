@@ -40,8 +40,8 @@ use otodrill_geometry::{Frame, Transform};
 /// Where the frames come from: the robot held still while a person works.
 pub trait Hold {
     /// Holds the robot a short while (about 0.1 s) and returns the time then and the tracker
-    /// frames delivered meanwhile.
-    fn hold(&mut self) -> (TimeUs, Vec<TrackerFrame>);
+    /// frames delivered meanwhile; an error if the robot's link is lost (the steps end).
+    fn hold(&mut self) -> Result<(TimeUs, Vec<TrackerFrame>), CaptureError>;
 }
 
 /// The thresholds of the detectors and the steps' time limit.
@@ -115,6 +115,8 @@ pub enum CaptureError {
     Registration(#[from] RegistrationError),
     #[error("the detent calibration needs a tool with role \"detent\" in the system file")]
     NoDetent,
+    #[error("{0}")]
+    Link(String),
 }
 
 /// The tracker's names of the bodies the steps watch.
@@ -314,7 +316,7 @@ fn watch<T>(
     let (mut frames, mut seen) = (0, 0);
     let mut start = None;
     loop {
-        let (now, batch) = h.hold();
+        let (now, batch) = h.hold()?;
         let start = *start.get_or_insert(now);
         for f in &batch {
             frames += 1;

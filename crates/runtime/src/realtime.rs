@@ -43,7 +43,7 @@ use otodrill_drivers::melfa::MelfaDriver;
 use otodrill_drivers::rsi::RsiServer;
 use otodrill_world::seam::SharedWorld;
 
-use crate::capture::Hold;
+use crate::capture::{CaptureError, Hold};
 use crate::link::{Link, Tap, WireFaults};
 
 /// The longest the link waits on the robot's socket before it polls the tracker again.
@@ -180,6 +180,8 @@ pub struct Realtime {
     /// The link time of the loop's time zero (set by [`Self::begin`]).
     zero_us: i64,
     robot_state: Option<Sample<RobotState>>,
+    /// When the robot's newest state arrived (link time).
+    robot_heard: TimeUs,
     frame: Option<TrackerFrame>,
     malformed: u32,
     spindle: Spindle,
@@ -217,6 +219,7 @@ impl Realtime {
             clock: Instant::now(),
             zero_us: 0,
             robot_state: None,
+            robot_heard: TimeUs(0),
             frame: None,
             malformed: 0,
             spindle,
@@ -244,7 +247,10 @@ impl Realtime {
     fn poll_devices(&mut self) {
         let now = self.link_now();
         match self.robot.poll(now) {
-            Ok(Some(s)) => self.robot_state = Some(s),
+            Ok(Some(s)) => {
+                self.robot_state = Some(s);
+                self.robot_heard = now;
+            }
             Ok(None) => {}
             Err(e) => self.device_error("robot", now, e),
         }
@@ -428,11 +434,19 @@ impl Realtime {
 /// How long one [`Hold::hold`] holds the robot before it returns the frames.
 const HOLD_SLICE: Duration = Duration::from_millis(100);
 
-/// The guided set-up steps ([`crate::capture`]) watch the tracker while the robot holds.
+/// The guided set-up steps ([`crate::capture`]) watch the tracker while the robot holds; a
+/// robot silent for three of its cycles ends them.
 impl Hold for Realtime {
-    fn hold(&mut self) -> (TimeUs, Vec<TrackerFrame>) {
+    fn hold(&mut self) -> Result<(TimeUs, Vec<TrackerFrame>), CaptureError> {
         let frames = self.record_static(HOLD_SLICE);
-        (self.now(), frames)
+        let silent_us = self.link_now().since(self.robot_heard);
+        if silent_us > 3 * self.robot.cycle_us() {
+            return Err(CaptureError::Link(format!(
+                "the robot has sent nothing for {} ms",
+                silent_us / 1000
+            )));
+        }
+        Ok((self.now(), frames))
     }
 }
 
