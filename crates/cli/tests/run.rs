@@ -537,6 +537,35 @@ fn a_silent_robot_ends_the_guided_set_up() {
     assert!(!record.exists(), "no loop, no recording");
 }
 
+/// Ctrl-C (SIGINT) during the loop with the scripted operator: the loop holds and ends as
+/// the operator's quit, the robot is told to stop, and the recording is finished (it replays).
+#[test]
+fn an_interrupt_ends_the_loop_as_a_quit_and_finishes_the_recording() {
+    let _one = one_at_a_time();
+    let f = files();
+    let p = ports();
+    let record = f.dir.join("interrupted.mcap");
+    let setup = f.setup_files(&f.calibration);
+    let (run, sim) = start(&f, &setup, &p, ("10", &record), &[]);
+    // The handshake, the 1 s static recording, and a second of the loop.
+    std::thread::sleep(Duration::from_millis(2_500));
+    let kill = Command::new("kill")
+        .args(["-INT", &run.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let t0 = Instant::now();
+    let out = summary_of(run);
+    let _ = stop(sim);
+    assert!(t0.elapsed() < Duration::from_secs(2), "the run ended soon");
+    assert_eq!(out["stopped_by"], "operator", "{out:#}");
+    assert_eq!(out["operator_quit"], true, "{out:#}");
+    assert!(out["stop_time_s"].as_f64().unwrap() < 3.0, "{out:#}");
+    assert!(out["record_error"].is_null(), "{out:#}");
+    let replay = ok_json(&["replay", s(&record)]);
+    assert_eq!(replay["identical"], true, "{replay:#}");
+}
+
 #[test]
 fn killing_the_simulators_stops_the_run_on_the_robot_link() {
     let _one = one_at_a_time();

@@ -10,6 +10,8 @@
 //! done or faulted, or `--duration-s`, or the operator quits; the robot is then told to stop.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, bail};
@@ -788,6 +790,36 @@ impl Link for Session {
     }
 }
 
+/// SIGINT (Ctrl-C) or SIGTERM from the loop's start: the loop ends as if the operator had
+/// quit (it holds, the robot is told to stop, the recording is finished). A second one while
+/// the flag is set ends the process at once.
+fn catch_interrupts() -> anyhow::Result<Arc<AtomicBool>> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [SIGINT, SIGTERM] {
+        signal_hook::flag::register_conditional_shutdown(sig, 1, flag.clone())
+            .and_then(|_| signal_hook::flag::register(sig, flag.clone()))
+            .context("installing the SIGINT and SIGTERM handlers")?;
+    }
+    Ok(flag)
+}
+
+/// An operator that also stops when an interrupt arrived.
+struct Interruptible<'a> {
+    op: &'a mut dyn Operator,
+    interrupted: Arc<AtomicBool>,
+}
+
+impl Operator for Interruptible<'_> {
+    fn input(&mut self, now: TimeUs, dt_s: f64) -> HmiInput {
+        self.op.input(now, dt_s)
+    }
+
+    fn wants_to_stop(&self) -> bool {
+        self.op.wants_to_stop() || self.interrupted.load(Ordering::Relaxed)
+    }
+}
+
 /// The terminal's keyboard: q or Ctrl-C ends the session (the loop holds and stops).
 struct Keyboard(TerminalOperator);
 
@@ -1053,7 +1085,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         setup,
         frames,
     } = connect(&a, &mut plan)?;
-    let mut op = operator(&plan.operator)?;
+    let mut keys_or_script = operator(&plan.operator)?;
     let (until, recording) = (plan.until, plan.recording.clone());
     let line = (plan.trajectory.entry_lps_mm, plan.trajectory.target_lps_mm);
     let mut lp = control_loop(&plan, &setup, &frames)?;
@@ -1073,16 +1105,21 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     if let Some(s) = &mut session.stream {
         s.begin();
     }
+    let mut op = Interruptible {
+        op: keys_or_script.as_mut(),
+        interrupted: catch_interrupts()?,
+    };
     let s = run_loop(
         &mut session,
         &mut lp,
-        op.as_mut(),
+        &mut op,
         line,
         until,
         Some(&mut recorder),
         |_, _| WireFaults::default(),
     );
-    drop(op);
+    // The terminal is restored before the robot is told to stop.
+    drop(keys_or_script);
     session.link.finish();
     let finished = recorder.finish();
     output::print(&summary(&s, &lp, &session, &setup, &recording))?;
