@@ -282,8 +282,9 @@ fn start(
     (run, spawn(&sim))
 }
 
-/// The TRANSFORM device names an OpenIGTLink client on `port` receives while `run` runs.
-fn igtl_devices(port: u16, run: &mut Child) -> std::collections::BTreeSet<String> {
+/// The TRANSFORM device names an OpenIGTLink client on `port` receives while `run` runs (for
+/// `limit` at most).
+fn igtl_devices(port: u16, run: &mut Child, limit: Duration) -> std::collections::BTreeSet<String> {
     let addr = format!("127.0.0.1:{port}");
     let start = Instant::now();
     let mut client = loop {
@@ -297,7 +298,7 @@ fn igtl_devices(port: u16, run: &mut Child) -> std::collections::BTreeSet<String
         }
     };
     let mut names = std::collections::BTreeSet::new();
-    while run.try_wait().unwrap().is_none() && start.elapsed() < Duration::from_secs(20) {
+    while run.try_wait().unwrap().is_none() && start.elapsed() < limit {
         for m in client.poll().unwrap_or_default() {
             if matches!(m.body, Body::Transform(_)) {
                 names.insert(m.device_name.clone());
@@ -341,7 +342,7 @@ fn run_drives_the_simulated_kuka_in_real_time_records_and_streams() {
     let p = ports();
     let record = f.dir.join("run.mcap");
     let (mut run, sim) = start(&f, &f.setup_files(&f.calibration), &p, ("4", &record), &[]);
-    let devices = igtl_devices(p.igtl, &mut run);
+    let devices = igtl_devices(p.igtl, &mut run, Duration::from_secs(20));
     let out = summary_of(run);
     let sim_err = stop(sim);
     assert!(out["cycles"].as_u64().unwrap() > 200, "{out:#}\n{sim_err}");
@@ -460,9 +461,14 @@ fn without_setup_files_run_guides_the_pointer_steps_then_drills() {
         "--assistant-start-s",
         "0.5",
     ];
-    let (run, sim) = start(&f, &setup, &p, ("3", &record), &world);
+    let (mut run, sim) = start(&f, &setup, &p, ("3", &record), &world);
+    // 3D Slicer sees the pointer while it registers (and the drill's tip once the loop runs).
+    let devices = igtl_devices(p.igtl, &mut run, Duration::from_secs(90));
     let out = summary_of(run);
     let sim_err = stop(sim);
+    for d in ["PointerToTracker", "DrillToTracker", "TcpToRAS"] {
+        assert!(devices.contains(d), "{d} not among {devices:?}");
+    }
     let reg = &out["registration"];
     assert_eq!(reg["made_here"], true, "{out:#}");
     assert_eq!(

@@ -35,6 +35,7 @@ use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Base, Cam, Ee, Img, Pat, Rob, Tcp, Tool};
 use otodrill_protocols::igtl::{Body, Message, PointRecord, Timestamp, TransformBody};
 use otodrill_protocols::rsi::CorrectionMode as RsiMode;
+use otodrill_runtime::capture::{CaptureError, Hold};
 use otodrill_runtime::cycle::{ControlLoop, Setup};
 use otodrill_runtime::hmi::{HmiInput, KeyboardConfig, Operator};
 use otodrill_runtime::link::{Link, Tap, WireFaults};
@@ -682,6 +683,74 @@ fn plan_message(t: &Trajectory) -> Message {
     )
 }
 
+/// A TRANSFORM of `pose` called `device`, stamped `unix_s`, to every client.
+fn send_pose(server: &mut IgtlServer, unix_s: f64, device: &str, pose: &Isometry3<f64>) {
+    let m = Message::new(
+        device,
+        Timestamp::from_secs_f64(unix_s),
+        Body::Transform(TransformBody::from_isometry(pose)),
+    );
+    let _ = server.broadcast(&m);
+}
+
+fn unix_now_s() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// The link while the operator works with the pointer: every tool of the system file the
+/// tracker sees (the pointer and the detent among them) goes to the OpenIGTLink clients as
+/// `<Tool>ToTracker` with each frame, so that 3D Slicer shows the pointer during the
+/// registration.
+struct Watched<'a> {
+    link: &'a mut Realtime,
+    server: Option<&'a mut IgtlServer>,
+    devices: Vec<(MarkerId, String)>,
+    /// Unix time of the link's time zero, s.
+    unix_zero_s: f64,
+}
+
+impl<'a> Watched<'a> {
+    fn new(link: &'a mut Realtime, server: Option<&'a mut IgtlServer>, cfg: &SystemConfig) -> Self {
+        let devices = cfg
+            .tools
+            .iter()
+            .map(|t| {
+                (
+                    MarkerId(t.name.clone()),
+                    format!("{}ToTracker", plus_name(&t.name)),
+                )
+            })
+            .collect();
+        let unix_zero_s = unix_now_s() - link.now().as_secs_f64();
+        Self {
+            link,
+            server,
+            devices,
+            unix_zero_s,
+        }
+    }
+}
+
+impl Hold for Watched<'_> {
+    fn hold(&mut self) -> Result<(TimeUs, Vec<TrackerFrame>), CaptureError> {
+        let (t, frames) = self.link.hold()?;
+        if let Some(server) = self.server.as_deref_mut() {
+            server.poll();
+            for f in &frames {
+                let unix_s = self.unix_zero_s + f.measured_at.as_secs_f64();
+                for (id, device) in &self.devices {
+                    if let Some(p) = f.pose::<Cam>(id) {
+                        send_pose(server, unix_s, device, p.isometry());
+                    }
+                }
+            }
+        }
+        Ok((t, frames))
+    }
+}
+
 /// The OpenIGTLink server, bound before the devices connect (a port in use fails early).
 fn bind_igtl(listen: &str) -> anyhow::Result<IgtlServer> {
     let server = IgtlServer::bind(listen, ServerConfig::default())
@@ -715,19 +784,16 @@ impl Stream {
 
     /// The loop's time zero is now.
     fn begin(&mut self) {
-        self.unix_zero_s = SystemTime::now()
-            .duration_since(UNIX_EPOCH)
-            .map_or(0.0, |d| d.as_secs_f64());
+        self.unix_zero_s = unix_now_s();
     }
 
     fn send(&mut self, device: &str, t: TimeUs, pose: &Isometry3<f64>) {
-        let ts = Timestamp::from_secs_f64(self.unix_zero_s + t.as_secs_f64());
-        let m = Message::new(
+        send_pose(
+            &mut self.server,
+            self.unix_zero_s + t.as_secs_f64(),
             device,
-            ts,
-            Body::Transform(TransformBody::from_isometry(pose)),
+            pose,
         );
-        let _ = self.server.broadcast(&m);
     }
 
     /// Accepts clients, sends the plan to new ones (and every second), and streams a frame:
@@ -988,12 +1054,14 @@ struct Connected {
 /// The registration and the drill's calibration: the files', else made here (guided), gated.
 fn registration_and_drill(
     link: &mut Realtime,
+    igtl: Option<&mut IgtlServer>,
     p: &mut Plan,
 ) -> anyhow::Result<(Registration, Drill)> {
     let (mut reg, mut drill) = (p.reg.take(), p.cal.drill.take());
     if p.guided.needed() {
         eprintln!("run: the robot answers and holds; the set-up with the pointer begins");
-        let (r, d) = run_guided::run(link, &p.guided, &p.trajectory.target_lps_mm)?;
+        let mut watched = Watched::new(link, igtl, &p.cfg);
+        let (r, d) = run_guided::run(&mut watched, &p.guided, &p.trajectory.target_lps_mm)?;
         reg = reg.or(r);
         drill = drill.or(d);
     }
@@ -1011,14 +1079,14 @@ fn connect(a: &Args, p: &mut Plan) -> anyhow::Result<Connected> {
     let spindle = Spindle::new(seconds("spin-up-s", a.spin_up_s)?.as_micros() as i64);
     let robot = connect_robot(&a.robot, &p.cfg)?;
     let tracker = connect_tracker(&a.tracker, &p.cfg, &system_dir(&a.system))?;
-    let igtl = match a.igtl_port {
+    let mut igtl = match a.igtl_port {
         Some(port) => Some(bind_igtl(&format!("{}:{port}", a.igtl_host))?),
         None => None,
     };
     let mut link = Realtime::new(robot, tracker, spindle);
     link.handshake(seconds("connect-timeout-s", a.connect_timeout_s)?)
         .with_context(|| format!("waiting for the robot at {}", a.robot))?;
-    let (reg, drill) = registration_and_drill(&mut link, p)?;
+    let (reg, drill) = registration_and_drill(&mut link, igtl.as_mut(), p)?;
     let base = match p.cal.base.take() {
         Some(b) => b,
         None => {
