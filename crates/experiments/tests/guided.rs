@@ -30,9 +30,9 @@ fn seed() -> u64 {
 /// The bounds on what the guided set-up measures. The tracker's error (0.26 mm RMS a marker,
 /// mostly a bias that changes slowly over the volume) tilts the pointer's apparent pose, and
 /// its tip 120 mm away moves more: over seeds 1 to 24 the registration is 0.1 to 1.2 mm off on
-/// average over the block's 24 hole targets (0.2 to 1.35 mm at the worst hole), about what
-/// the experiments' scripted touches give for the same seeds (0.06 to 0.9 mm mean, four
-/// orientations a sphere), and the two-bit drill tip 0.1 to 1.1 mm off (detent: up to
+/// average over the block's 24 hole targets (0.2 to 1.35 mm at the worst hole; 0.48 mm over
+/// all seeds in Hannover, 0.49 in Vanderbilt), as the experiments' scripted touches (four
+/// orientations a sphere) give for the same seeds (0.41 and 0.51 mm over all), and the two-bit drill tip 0.1 to 1.1 mm off (detent: up to
 /// 0.3 mm). A wrong sphere, a rest taken while arriving or a ball taken twice is several
 /// millimetres off.
 const WORST_TARGET_MM: f64 = 1.6;
