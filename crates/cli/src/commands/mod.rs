@@ -11,6 +11,7 @@ pub mod register;
 pub mod replay;
 pub mod run;
 pub mod run_guided;
+pub mod run_stream;
 pub mod sim;
 pub mod sim_robot;
 pub mod sim_run;

@@ -12,16 +12,16 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
-use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use otodrill_algorithms::calibration::{self as cal, HandEyeOptions, pair_by_time};
 use otodrill_algorithms::kalman::Components;
 use otodrill_algorithms::trajectory::Channel;
 use otodrill_devices::{MarkerId, RobotCommand, TimeUs, Tracker, TrackerFrame};
 use otodrill_drivers::dtrack::{DtrackConfig, DtrackTracker};
-use otodrill_drivers::igtl::{IgtlServer, ServerConfig, ServerEvent};
+use otodrill_drivers::igtl::IgtlServer;
 use otodrill_drivers::melfa::{MelfaConfig, MelfaDriver};
 use otodrill_drivers::ndi::{NdiConfig, NdiTracker, RomTool};
 use otodrill_drivers::rsi::{RsiConfig, RsiServer};
@@ -33,9 +33,7 @@ use otodrill_formats::system::{
 };
 use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Base, Cam, Ee, Img, Pat, Rob, Tcp, Tool};
-use otodrill_protocols::igtl::{Body, Message, PointRecord, Timestamp, TransformBody};
 use otodrill_protocols::rsi::CorrectionMode as RsiMode;
-use otodrill_runtime::capture::{CaptureError, Hold};
 use otodrill_runtime::cycle::{ControlLoop, Setup};
 use otodrill_runtime::hmi::{HmiInput, KeyboardConfig, Operator};
 use otodrill_runtime::link::{Link, Tap, WireFaults};
@@ -50,11 +48,8 @@ use otodrill_world::seam::SharedWorld;
 use serde_json::{Value, json};
 
 use super::run_guided::{self, GuidedArgs, GuidedPlan};
-use super::track::plus_name;
+use super::run_stream::{Stream, Watched, bind_igtl};
 use crate::output;
-
-/// How often the plan is sent again to OpenIGTLink clients, µs.
-const PLAN_PERIOD_US: i64 = 1_000_000;
 
 /// The robot base's calibration turns the TCP through the first this many of the experiments'
 /// hand-eye orientations ([`HAND_EYE_TURNS_RAD`]: the start and turns about x, y, z and two
@@ -637,195 +632,6 @@ fn procedure(
     )
     .context("the calibration does not pass its gate")?;
     Ok(p)
-}
-
-/// The loop's poses and the plan over OpenIGTLink (TRANSFORM and POINT messages).
-struct Stream {
-    server: IgtlServer,
-    /// Unix time of the loop's time zero, s.
-    unix_zero_s: f64,
-    markers: [MarkerId; 3],
-    /// `<Tool>ToTracker` for each of the three markers.
-    devices: [String; 3],
-    tool_t_tcp: Isometry3<f64>,
-    /// `ras_T_pat`: the patient's marker into the image's RAS coordinates (Slicer's).
-    ras_t_pat: Isometry3<f64>,
-    plan: Message,
-    next_plan: TimeUs,
-}
-
-/// LPS to RAS (and back): a half turn about z.
-fn ras_t_lps() -> Isometry3<f64> {
-    Isometry3::rotation(Vector3::z() * std::f64::consts::PI)
-}
-
-/// The plan's entry and target as Slicer points (RAS), group = the trajectory's label.
-fn plan_message(t: &Trajectory) -> Message {
-    let ras = ras_t_lps();
-    let point = |name: &str, p: &Point3<f64>| {
-        let r = ras * p;
-        PointRecord {
-            name: name.into(),
-            group: t.label.clone(),
-            rgba: [255, 200, 0, 255],
-            position_mm: [r.x, r.y, r.z],
-            diameter_mm: 2.0,
-            owner: String::new(),
-        }
-    };
-    Message::new(
-        "Plan",
-        Timestamp::from_secs_f64(0.0),
-        Body::Point(vec![
-            point("entry", &t.entry_lps_mm),
-            point("target", &t.target_lps_mm),
-        ]),
-    )
-}
-
-/// A TRANSFORM of `pose` called `device`, stamped `unix_s`, to every client.
-fn send_pose(server: &mut IgtlServer, unix_s: f64, device: &str, pose: &Isometry3<f64>) {
-    let m = Message::new(
-        device,
-        Timestamp::from_secs_f64(unix_s),
-        Body::Transform(TransformBody::from_isometry(pose)),
-    );
-    let _ = server.broadcast(&m);
-}
-
-fn unix_now_s() -> f64 {
-    SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0.0, |d| d.as_secs_f64())
-}
-
-/// The link while the operator works with the pointer: every tool of the system file the
-/// tracker sees (the pointer and the detent among them) goes to the OpenIGTLink clients as
-/// `<Tool>ToTracker` with each frame, so that 3D Slicer shows the pointer during the
-/// registration.
-struct Watched<'a> {
-    link: &'a mut Realtime,
-    server: Option<&'a mut IgtlServer>,
-    devices: Vec<(MarkerId, String)>,
-    /// Unix time of the link's time zero, s.
-    unix_zero_s: f64,
-}
-
-impl<'a> Watched<'a> {
-    fn new(link: &'a mut Realtime, server: Option<&'a mut IgtlServer>, cfg: &SystemConfig) -> Self {
-        let devices = cfg
-            .tools
-            .iter()
-            .map(|t| {
-                (
-                    MarkerId(t.name.clone()),
-                    format!("{}ToTracker", plus_name(&t.name)),
-                )
-            })
-            .collect();
-        let unix_zero_s = unix_now_s() - link.now().as_secs_f64();
-        Self {
-            link,
-            server,
-            devices,
-            unix_zero_s,
-        }
-    }
-}
-
-impl Hold for Watched<'_> {
-    fn hold(&mut self) -> Result<(TimeUs, Vec<TrackerFrame>), CaptureError> {
-        let (t, frames) = self.link.hold()?;
-        if let Some(server) = self.server.as_deref_mut() {
-            server.poll();
-            for f in &frames {
-                let unix_s = self.unix_zero_s + f.measured_at.as_secs_f64();
-                for (id, device) in &self.devices {
-                    if let Some(p) = f.pose::<Cam>(id) {
-                        send_pose(server, unix_s, device, p.isometry());
-                    }
-                }
-            }
-        }
-        Ok((t, frames))
-    }
-}
-
-/// The OpenIGTLink server, bound before the devices connect (a port in use fails early).
-fn bind_igtl(listen: &str) -> anyhow::Result<IgtlServer> {
-    let server = IgtlServer::bind(listen, ServerConfig::default())
-        .map_err(|e| anyhow::anyhow!("OpenIGTLink server: {e}"))?;
-    eprintln!("run: OpenIGTLink on {}", server.local_addr()?);
-    Ok(server)
-}
-
-impl Stream {
-    /// The stream of the loop once the registration and the drill are known.
-    fn new(
-        server: IgtlServer,
-        markers: &[MarkerId; 3],
-        reg: &Registration,
-        drill: &Drill,
-        t: &Trajectory,
-    ) -> Self {
-        Self {
-            server,
-            unix_zero_s: 0.0,
-            devices: markers
-                .clone()
-                .map(|m| format!("{}ToTracker", plus_name(&m.0))),
-            markers: markers.clone(),
-            tool_t_tcp: *drill.tool_t_tcp.isometry(),
-            ras_t_pat: ras_t_lps() * reg.pat_t_img.inverse().isometry(),
-            plan: plan_message(t),
-            next_plan: TimeUs(i64::MIN),
-        }
-    }
-
-    /// The loop's time zero is now.
-    fn begin(&mut self) {
-        self.unix_zero_s = unix_now_s();
-    }
-
-    fn send(&mut self, device: &str, t: TimeUs, pose: &Isometry3<f64>) {
-        send_pose(
-            &mut self.server,
-            self.unix_zero_s + t.as_secs_f64(),
-            device,
-            pose,
-        );
-    }
-
-    /// Accepts clients, sends the plan to new ones (and every second), and streams a frame:
-    /// the three markers, `TcpToTracker` and `TcpToRAS` (the drill tip on the image).
-    fn cycle(&mut self, t: TimeUs, frame: Option<&TrackerFrame>) {
-        let joined = self
-            .server
-            .poll()
-            .iter()
-            .any(|e| matches!(e, ServerEvent::Connected(_)));
-        if joined || t >= self.next_plan {
-            let _ = self.server.broadcast(&self.plan);
-            self.next_plan = TimeUs(t.0 + PLAN_PERIOD_US);
-        }
-        let Some(f) = frame else { return };
-        let poses: [Option<Isometry3<f64>>; 3] =
-            std::array::from_fn(|k| marker_pose(f, &self.markers[k]));
-        for (k, p) in poses.iter().enumerate() {
-            if let Some(p) = p {
-                let device = self.devices[k].clone();
-                self.send(&device, f.measured_at, p);
-            }
-        }
-        if let Some(tool) = poses[0] {
-            let cam_t_tcp = tool * self.tool_t_tcp;
-            self.send("TcpToTracker", f.measured_at, &cam_t_tcp);
-            if let Some(pat) = poses[2] {
-                let ras_t_tcp = self.ras_t_pat * pat.inverse() * cam_t_tcp;
-                self.send("TcpToRAS", f.measured_at, &ras_t_tcp);
-            }
-        }
-    }
 }
 
 /// The real-time link as the loop drives it, with the stream.
