@@ -5,48 +5,23 @@
 
 use std::time::Instant;
 
-use nalgebra::Vector3;
-use otodrill_algorithms::trajectory::Channel;
-use otodrill_devices::{MarkerId, RobotState, Sample, TimeUs, TrackerFrame};
-use otodrill_formats::system::SystemConfig;
-use otodrill_geometry::Transform;
-use otodrill_runtime::cycle::{ControlLoop, Inputs, Setup};
+use otodrill_devices::{RobotState, Sample, TimeUs, TrackerFrame};
+use otodrill_runtime::cycle::{ControlLoop, Inputs};
 use otodrill_runtime::hmi::HmiInput;
 use otodrill_runtime::link::robot_sample;
-use otodrill_runtime::virtual_time::{loop_config, measure_fusion_noise};
-use otodrill_world::phantom::lateral_block;
-use otodrill_world::world::World;
 
 #[path = "../tests/common/mod.rs"]
 mod common;
 
 fn main() {
-    let cfg = SystemConfig::load("hannover").expect("built-in system");
-    let mut world = World::from_system(&cfg, 1).expect("world");
-    world.mount(lateral_block());
-    let scene = *world.scene();
-    let m = world.phantom().expect("phantom").clone();
-    let c = m.block.channels[9].clone();
-    let channel = Channel::new(c.entry, c.target).expect("channel");
-    let setup = Setup {
-        tool_t_tcp: Transform::from_isometry(scene.tool_t_tcp),
-        rob_t_base: Transform::from_isometry(scene.rob_t_base),
-        pat_t_img: Transform::from_isometry(m.pat_t_block),
-        markers: ["drill", "robot-base", "patient"].map(|n| MarkerId(n.into())),
-        channel,
-        img_r_tcp: channel.facing_rotation(&Vector3::x(), &Vector3::x()),
-    };
-    let fusion = measure_fusion_noise(
-        &mut world,
-        &setup.markers,
-        &setup.tool_t_tcp,
-        2_000_000,
-        &cfg,
-    )
-    .expect("noise");
+    let common::Ready {
+        mut world,
+        setup,
+        config,
+        ..
+    } = common::ready("hannover", 1);
     // Record 20 000 cycles of inputs (4 minutes of 12 ms cycles) from the world.
     let mut recorded: Vec<(TimeUs, Option<TrackerFrame>, Sample<RobotState>)> = Vec::new();
-    let config = loop_config(&cfg, fusion);
     let mut lp = ControlLoop::new(config.clone(), setup.clone(), common::prepared()).expect("loop");
     let mut t = world.now();
     for _ in 0..20_000 {

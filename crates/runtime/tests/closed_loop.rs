@@ -3,19 +3,17 @@
 
 use nalgebra::Point2;
 use otodrill_devices::TimeUs;
-use otodrill_formats::system::SystemConfig;
 use otodrill_runtime::cycle::ControlLoop;
 use otodrill_runtime::link::{Direct, WireFaults};
 use otodrill_runtime::procedure::State;
-use otodrill_runtime::virtual_time::{loop_config, measure_fusion_noise, run, steady_operator};
+use otodrill_runtime::virtual_time::{run, steady_operator};
 use otodrill_world::cmm::measure_hole;
-use otodrill_world::phantom::lateral_block;
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 use rand::SeedableRng;
 
 mod common;
-use common::{prepared, true_setup};
+use common::{Ready, prepared, ready};
 
 fn drill_one(
     system: &str,
@@ -25,19 +23,13 @@ fn drill_one(
     World,
     (nalgebra::Point3<f64>, nalgebra::Point3<f64>),
 ) {
-    let cfg = SystemConfig::from_embedded(system).unwrap().unwrap();
-    let mut world = World::from_system(&cfg, seed).unwrap();
-    world.mount(lateral_block());
-    let (setup, line) = true_setup(&world, 9);
-    let fusion = measure_fusion_noise(
-        &mut world,
-        &setup.markers,
-        &setup.tool_t_tcp,
-        2_000_000,
-        &cfg,
-    )
-    .unwrap();
-    let mut lp = ControlLoop::new(loop_config(&cfg, fusion), setup, prepared()).unwrap();
+    let Ready {
+        world,
+        setup,
+        line,
+        config,
+    } = ready(system, seed);
+    let mut lp = ControlLoop::new(config, setup, prepared()).unwrap();
     let mut operator = steady_operator(TimeUs(0), 1.0);
     let until = TimeUs(world.now().0 + 200_000_000);
     let shared = SharedWorld::new(world);

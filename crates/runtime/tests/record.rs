@@ -6,7 +6,6 @@ use std::path::Path;
 
 use otodrill_devices::{RobotCommand, TimeUs};
 use otodrill_formats::mcap;
-use otodrill_formats::system::SystemConfig;
 use otodrill_runtime::cycle::{ControlLoop, Outputs};
 use otodrill_runtime::hmi::{HmiInput, Operator};
 use otodrill_runtime::link::{Direct, WireFaults};
@@ -14,10 +13,8 @@ use otodrill_runtime::procedure::State;
 use otodrill_runtime::record::{
     GainOverrides, INPUTS_TOPIC, OUTPUTS_TOPIC, RecordError, Recorder, START_TOPIC, replay,
 };
-use otodrill_runtime::virtual_time::{loop_config, measure_fusion_noise, run, steady_operator};
-use otodrill_world::phantom::lateral_block;
+use otodrill_runtime::virtual_time::{run, steady_operator};
 use otodrill_world::seam::SharedWorld;
-use otodrill_world::world::World;
 
 mod common;
 
@@ -41,29 +38,17 @@ fn record(
     cycles: usize,
     hmi: impl Fn(TimeUs, f64) -> HmiInput,
 ) -> Result<(Vec<State>, usize), RecordError> {
-    let cfg = SystemConfig::from_embedded("hannover").unwrap().unwrap();
-    let mut world = World::from_system(&cfg, 3).unwrap();
-    world.mount(lateral_block());
-    let (setup, _) = common::true_setup(&world, 9);
+    let common::Ready {
+        world,
+        setup,
+        line,
+        config,
+    } = common::ready("hannover", 3);
     let procedure = common::prepared();
-    let fusion = measure_fusion_noise(
-        &mut world,
-        &setup.markers,
-        &setup.tool_t_tcp,
-        2_000_000,
-        &cfg,
-    )
-    .unwrap();
-    let config = loop_config(&cfg, fusion);
     let mut recorder = Recorder::create(path, &config, &setup, &procedure)?;
     let mut lp = ControlLoop::new(config, setup, procedure).unwrap();
     let cycle_us = lp.config().cycle_us;
     let until = TimeUs(world.now().0 + cycle_us * cycles as i64);
-    let c = lp.setup().channel;
-    let line = (
-        c.entry,
-        c.entry + c.direction().into_inner() * c.length_mm(),
-    );
     let mut link = Direct::new(SharedWorld::new(world));
     let s = run(
         &mut link,

@@ -6,9 +6,12 @@
 use nalgebra::{Point3, Vector3};
 use otodrill_algorithms::trajectory::Channel;
 use otodrill_devices::{MarkerId, TimeUs};
+use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
-use otodrill_runtime::cycle::Setup;
+use otodrill_runtime::cycle::{LoopConfig, Setup};
 use otodrill_runtime::procedure::{Event, Procedure, QualityGates};
+use otodrill_runtime::virtual_time::{loop_config, measure_fusion_noise};
+use otodrill_world::phantom::lateral_block;
 use otodrill_world::world::World;
 
 /// The loop's setup for channel `channel_index` of the mounted block, with the scene's true
@@ -31,6 +34,40 @@ pub fn true_setup(world: &World, channel_index: usize) -> (Setup, (Point3<f64>, 
         img_r_tcp,
     };
     (setup, (c.entry, c.target))
+}
+
+/// A world ready for the loop: the lateral block mounted, the true setup for its channel 9
+/// and that channel's entry and target ([`true_setup`]), and the loop's configuration with
+/// the fusion's noise measured from 2 s of the world at rest.
+pub struct Ready {
+    pub world: World,
+    pub setup: Setup,
+    pub line: (Point3<f64>, Point3<f64>),
+    pub config: LoopConfig,
+}
+
+/// [`Ready`] for the embedded system `system` and world seed `seed`.
+pub fn ready(system: &str, seed: u64) -> Ready {
+    let cfg = SystemConfig::from_embedded(system)
+        .expect("a valid system")
+        .expect("an embedded system");
+    let mut world = World::from_system(&cfg, seed).expect("a world");
+    world.mount(lateral_block());
+    let (setup, line) = true_setup(&world, 9);
+    let fusion = measure_fusion_noise(
+        &mut world,
+        &setup.markers,
+        &setup.tool_t_tcp,
+        2_000_000,
+        &cfg,
+    )
+    .expect("the fusion's noise");
+    Ready {
+        world,
+        setup,
+        line,
+        config: loop_config(&cfg, fusion),
+    }
 }
 
 /// A procedure past registration and calibration (FRE 0.1 mm, residuals 0.1 mm).
