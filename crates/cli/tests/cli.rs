@@ -4,7 +4,6 @@ mod common;
 use common::*;
 
 use std::path::Path;
-use std::process::Command;
 
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use serde_json::Value;
@@ -587,28 +586,20 @@ fn system_files_are_checked() {
 #[test]
 fn demo_writes_a_report_with_figures() {
     let dir = tempfile::tempdir().unwrap();
-    let args = |d: &Path| {
-        vec![
-            "demo".to_string(),
-            "--out".into(),
-            s(d).into(),
-            "--seed".into(),
-            "7".into(),
-            "--system".into(),
-            "hannover".into(),
-            "--holes".into(),
-            "2".into(),
-        ]
+    let demo = |d: &Path| {
+        ok(&[
+            "demo",
+            "--out",
+            s(d),
+            "--seed",
+            "7",
+            "--system",
+            "hannover",
+            "--holes",
+            "2",
+        ])
     };
-    let out = Command::new(env!("CARGO_BIN_EXE_otodrill"))
-        .args(args(dir.path()))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    demo(dir.path());
     let text = std::fs::read_to_string(dir.path().join("report.json")).unwrap();
     let report: Value = serde_json::from_str(&text).unwrap();
     assert_eq!(report["seed"], 7);
@@ -639,14 +630,7 @@ fn demo_writes_a_report_with_figures() {
     assert!(md.contains("Hannover, top side | paper") && md.contains("lateral-hannover-top.png"));
     // Same seed, same report.
     let again = tempfile::tempdir().unwrap();
-    assert!(
-        Command::new(env!("CARGO_BIN_EXE_otodrill"))
-            .args(args(again.path()))
-            .output()
-            .unwrap()
-            .status
-            .success()
-    );
+    demo(again.path());
     assert_eq!(
         text,
         std::fs::read_to_string(again.path().join("report.json")).unwrap()
@@ -689,25 +673,17 @@ fn a_faulted_drilling_is_recorded_and_replays_bit_for_bit() {
 #[test]
 fn the_demo_compares_pipelines_and_budgets_the_error() {
     let dir = tempfile::tempdir().unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_otodrill"))
-        .args([
-            "demo",
-            "--out",
-            s(dir.path()),
-            "--system",
-            "hannover",
-            "--holes",
-            "2",
-            "--compare",
-            "--budget",
-        ])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ok(&[
+        "demo",
+        "--out",
+        s(dir.path()),
+        "--system",
+        "hannover",
+        "--holes",
+        "2",
+        "--compare",
+        "--budget",
+    ]);
     let json = |name: &str| -> Value {
         serde_json::from_str(&std::fs::read_to_string(dir.path().join(name)).unwrap()).unwrap()
     };

@@ -5,30 +5,12 @@ mod common;
 use common::*;
 
 use std::io::{BufRead, BufReader, Read};
-use std::net::{TcpStream, UdpSocket};
-use std::process::{Child, Command, Stdio};
+use std::net::TcpStream;
+use std::process::Child;
 use std::time::{Duration, Instant};
 
 use otodrill_protocols::igtl::{Body, DecoderConfig, StreamDecoder};
 use serde_json::Value;
-
-/// A free UDP port on loopback (bound, read, released).
-fn free_udp_port() -> u16 {
-    UdpSocket::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-fn spawn(args: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_otodrill"))
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn otodrill")
-}
 
 /// The process's first line on stdout (its ready line).
 fn ready_line(child: &mut Child) -> String {
