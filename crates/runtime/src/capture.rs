@@ -192,29 +192,31 @@ impl Dwell {
         if self.window.len() < 6 || t_s - first < 0.9 * cfg.dwell_s {
             return None;
         }
-        let w: Vec<&(f64, Vector3<f64>, Vector3<f64>)> = self.window.iter().collect();
-        let mean = |part: &[&(f64, Vector3<f64>, Vector3<f64>)]| {
-            part.iter().map(|x| x.1).sum::<Vector3<f64>>() / part.len() as f64
-        };
-        let (all, half) = (mean(&w), w.len() / 2);
-        let drift = (mean(&w[..half]) - mean(&w[half..])).norm();
-        let ss: f64 = w.iter().map(|x| (x.1 - all).norm_squared()).sum();
-        if (ss / w.len() as f64).sqrt() > cfg.dwell_rms_mm || drift > cfg.dwell_drift_mm {
+        let tips: Vec<Vector3<f64>> = self.window.iter().map(|w| w.1).collect();
+        let half = tips.len() / 2;
+        let (early, late) = (spread(&tips[..half]), spread(&tips[half..]));
+        let drift = (early.0 - late.0).norm();
+        if spread(&tips).1 > cfg.dwell_rms_mm || drift > cfg.dwell_drift_mm {
             return None;
         }
         // The rest is taken as soon as the window passes, so its oldest frames may still be
         // arriving: the measurement is the second half's.
-        let late = &w[half..];
-        let point = mean(late);
-        let ss: f64 = late.iter().map(|x| (x.1 - point).norm_squared()).sum();
-        let at_cam = late.iter().map(|x| x.2).sum::<Vector3<f64>>() / late.len() as f64;
+        let in_cam: Vec<Vector3<f64>> = self.window.iter().skip(half).map(|w| w.2).collect();
         Some(Rest {
-            point: Point3::from(point),
-            at_cam: Point3::from(at_cam),
-            samples: late.len(),
-            scatter_rms_mm: (ss / late.len() as f64).sqrt(),
+            point: Point3::from(late.0),
+            at_cam: Point3::from(spread(&in_cam).0),
+            samples: tips.len() - half,
+            scatter_rms_mm: late.1,
         })
     }
+}
+
+/// The mean of `points` and their RMS distance from it.
+fn spread(points: &[Vector3<f64>]) -> (Vector3<f64>, f64) {
+    let n = points.len() as f64;
+    let mean = points.iter().sum::<Vector3<f64>>() / n;
+    let ss: f64 = points.iter().map(|p| (p - mean).norm_squared()).sum();
+    (mean, (ss / n).sqrt())
 }
 
 /// A pivot found by [`PivotWatch`]: the solve and the samples it used.
