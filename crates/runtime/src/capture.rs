@@ -512,13 +512,12 @@ pub fn register_touched(
 ) -> Result<TouchedRegistration, CaptureError> {
     let img: Vec<Point3<f64>> = fids.iter().map(|f| f.position_lps_mm).collect();
     let touched: Vec<Point3<f64>> = rests.iter().map(|r| r.point).collect();
-    let touched = &touched[..];
-    let registration = register::<Img, Pat>(&img, touched, None)?;
+    let registration = register::<Img, Pat>(&img, &touched, None)?;
     let fle_mm = fle_from_fre(registration.fre_rms_mm, img.len())?;
     let pat_t_img = registration.fixed_t_moving.inverse();
     let predicted_tre_mm = targets_img
         .iter()
-        .map(|t| predicted_tre_rms(touched, fle_mm, &pat_t_img.transform_point(t)))
+        .map(|t| predicted_tre_rms(&touched, fle_mm, &pat_t_img.transform_point(t)))
         .collect::<Result<_, _>>()?;
     Ok(TouchedRegistration {
         registration,

@@ -808,7 +808,9 @@ fn read_inputs(a: &Args) -> anyhow::Result<Plan> {
         .map(read_registration)
         .transpose()?;
     let cal = read_calibration(&a.calibration)?;
-    let guided = run_guided::plan(&a.guided, &cfg, reg.is_some(), cal.drill.is_some())?;
+    let markers = role_markers(&cfg)?;
+    let given = (reg.is_some(), cal.drill.is_some());
+    let guided = run_guided::plan(&a.guided, &cfg, &markers, given)?;
     let until = match a.duration_s {
         Some(d) => TimeUs(seconds("duration-s", d)?.as_micros() as i64),
         None => TimeUs(i64::MAX / 2),
@@ -827,7 +829,7 @@ fn read_inputs(a: &Args) -> anyhow::Result<Plan> {
         cal.base.as_ref().map(|b| b.residual_mm),
     )?;
     Ok(Plan {
-        markers: role_markers(&cfg)?,
+        markers,
         operator: parse_operator(&a.operator)?,
         components: fusion_components(&a.filter)?,
         cfg,

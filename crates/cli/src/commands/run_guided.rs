@@ -10,8 +10,8 @@ use anyhow::{Context, bail};
 use nalgebra::Point3;
 use otodrill_algorithms::calibration::BitLengths;
 use otodrill_devices::MarkerId;
-use otodrill_formats::markups::{Fiducial, read_fiducials};
-use otodrill_formats::points::read_points;
+use otodrill_formats::markups::{Fiducial, fiducials_of, parse_markups};
+use otodrill_formats::points::parse_points;
 use otodrill_formats::system::{SystemConfig, ToolRole};
 use otodrill_runtime::capture::{
     self, Bodies, CaptureConfig, Hold, PointerTip, TouchedRegistration,
@@ -62,6 +62,11 @@ impl GuidedPlan {
     pub(super) fn needed(&self) -> bool {
         self.fiducials.is_some() || self.method.is_some()
     }
+
+    /// Whether a step needs the pointer (so its pivot comes first).
+    fn needs_pointer(&self) -> bool {
+        self.fiducials.is_some() || matches!(self.method, Some(Method::TwoBit(_)))
+    }
 }
 
 fn marker(cfg: &SystemConfig, role: ToolRole) -> Option<MarkerId> {
@@ -73,9 +78,9 @@ fn read_image_fiducials(path: &Path) -> anyhow::Result<Vec<Fiducial>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let fids = if text.trim_start().starts_with('{') {
-        read_fiducials(path)?
+        fiducials_of(&parse_markups(&text, path)?, path)?
     } else {
-        read_points(path)?
+        parse_points(&text, path)?
             .into_iter()
             .enumerate()
             .map(|(k, p)| Fiducial {
@@ -131,12 +136,13 @@ fn method(a: &GuidedArgs, cfg: &SystemConfig) -> anyhow::Result<Method> {
 }
 
 /// Checks what the guided set-up needs: the fiducials for a registration, the pointer, the
-/// bit lengths or the detent for the drill.
+/// bit lengths or the detent for the drill. `markers`: the drill's, the robot base's and the
+/// patient's (`run`'s role markers).
 pub(super) fn plan(
     a: &GuidedArgs,
     cfg: &SystemConfig,
-    registration_given: bool,
-    drill_given: bool,
+    markers: &[MarkerId; 3],
+    (registration_given, drill_given): (bool, bool),
 ) -> anyhow::Result<GuidedPlan> {
     let fiducials = match (registration_given, &a.fiducials) {
         (true, _) => None,
@@ -151,23 +157,16 @@ pub(super) fn plan(
     } else {
         Some(method(a, cfg)?)
     };
-    let needs_pointer = fiducials.is_some() || matches!(method, Some(Method::TwoBit(_)));
-    let pointer = marker(cfg, ToolRole::Pointer);
-    if needs_pointer && pointer.is_none() {
-        bail!("the guided set-up needs a tool with role \"pointer\" in the system file");
-    }
-    let role = |r: ToolRole, what: &str| {
-        marker(cfg, r).with_context(|| format!("the system file has no tool with role \"{what}\""))
-    };
     let timeout_s = a.capture_timeout_s;
     if !(timeout_s.is_finite() && timeout_s > 0.0) {
         bail!("--capture-timeout-s must be > 0, got {timeout_s}");
     }
-    Ok(GuidedPlan {
+    let pointer = marker(cfg, ToolRole::Pointer);
+    let g = GuidedPlan {
         bodies: Bodies {
-            pointer: pointer.unwrap_or_else(|| MarkerId(String::new())),
-            patient: role(ToolRole::Patient, "patient")?,
-            tool: role(ToolRole::Tool, "tool")?,
+            pointer: pointer.clone().unwrap_or_else(|| MarkerId(String::new())),
+            patient: markers[2].clone(),
+            tool: markers[0].clone(),
             detent: marker(cfg, ToolRole::Detent),
         },
         fiducials,
@@ -176,7 +175,11 @@ pub(super) fn plan(
             timeout_s,
             ..CaptureConfig::default()
         },
-    })
+    };
+    if g.needs_pointer() && pointer.is_none() {
+        bail!("the guided set-up needs a tool with role \"pointer\" in the system file");
+    }
+    Ok(g)
 }
 
 fn say(line: &str) {
@@ -267,8 +270,7 @@ pub(super) fn run(
     g: &GuidedPlan,
     target_img: &Point3<f64>,
 ) -> anyhow::Result<(Option<Registration>, Option<Drill>)> {
-    let needs_pointer = g.fiducials.is_some() || matches!(g.method, Some(Method::TwoBit(_)));
-    let tip = match needs_pointer {
+    let tip = match g.needs_pointer() {
         true => Some(capture::pivot_pointer(h, &g.bodies, &g.cfg, &mut say)?),
         false => None,
     };
