@@ -8,6 +8,7 @@ use otodrill_algorithms::registration::{Registration, register};
 use otodrill_devices::{MarkerId, TrackerFrame};
 use otodrill_geometry::frames::{Cam, Detent, Img, Pat, Pointer, Rob, Tool};
 use otodrill_geometry::{Frame, Transform};
+use otodrill_world::assistant::{pointer_down, pointer_touching};
 use otodrill_world::world::{DRILL_LENGTH_MM, World};
 
 use crate::station::Station;
@@ -81,7 +82,7 @@ pub fn pivot_pointer(
     b: &Bodies,
     divot: &Point3<f64>,
 ) -> Result<Vector3<f64>, ProcedureError> {
-    let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0);
+    let down = pointer_down();
     let mut poses: Vec<Transform<Cam, Pointer>> = Vec::new();
     for q in orientations(&down, 24, 25.0) {
         st.world().touch_with_pointer(divot, &q);
@@ -103,7 +104,7 @@ pub fn touch<R: Frame>(
     tip: &Vector3<f64>,
     points: &[Point3<f64>],
 ) -> Result<Vec<Point3<f64>>, ProcedureError> {
-    let down = UnitQuaternion::from_euler_angles(std::f64::consts::PI * 0.9, 0.2, 0.0);
+    let down = pointer_touching();
     let mut out = Vec::new();
     for p in points {
         let mut acc = Vec::new();

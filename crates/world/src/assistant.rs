@@ -194,11 +194,6 @@ impl Assistant {
         Self::new(start, acts, seed)
     }
 
-    /// When the first act starts.
-    pub fn start(&self) -> TimeUs {
-        self.steps.first().map_or(TimeUs(0), |s| s.start)
-    }
-
     /// When the last act ends.
     pub fn end(&self) -> TimeUs {
         self.steps.last().map_or(TimeUs(0), |s| s.end)
@@ -284,13 +279,13 @@ fn in_phantom(world: &World, p: &Point3<f64>) -> Option<Point3<f64>> {
     world.cam_t_block().map(|t| t * p)
 }
 
-/// The pointer's orientation for pivoting and for touching (those of the experiments'
-/// procedures: its shaft pointing away from the camera).
-fn pointer_down() -> UnitQuaternion<f64> {
+/// The pointer's orientation in the camera for pivoting and for touching, the assistant's and
+/// the experiments' procedures' alike: its shaft pointing away from the camera.
+pub fn pointer_down() -> UnitQuaternion<f64> {
     UnitQuaternion::from_euler_angles(PI, 0.0, 0.0)
 }
 
-fn pointer_touching() -> UnitQuaternion<f64> {
+pub fn pointer_touching() -> UnitQuaternion<f64> {
     UnitQuaternion::from_euler_angles(0.9 * PI, 0.2, 0.0)
 }
 
