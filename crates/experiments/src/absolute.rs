@@ -115,7 +115,7 @@ pub fn run_absolute(
         config,
         ..
     } = prepare(
-        &mut station(link.as_mut(), cfg)?,
+        &mut station(link.as_mut(), cfg),
         cfg,
         opts,
         (&img, &pre_pose),
@@ -129,7 +129,7 @@ pub fn run_absolute(
     let measured = Measured::new(&prep, cfg.tracker.kind, &config.fusion);
     let predicted = predict_targets(&measured, &img, &lines).map_err(ExperimentError::from)?;
     let mut failed = Vec::new();
-    for (t, c) in plan.iter().zip(&block.channels) {
+    for (t, _) in plan.iter().zip(&block.channels) {
         let s = drill_channel(
             link.as_mut(),
             &config,
@@ -137,7 +137,6 @@ pub fn run_absolute(
             &prep,
             t.entry_lps_mm,
             t.target_lps_mm,
-            (c.entry, c.target),
         )?;
         if s.final_state != State::Done {
             failed.push((

@@ -37,7 +37,7 @@ use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Rob, Tcp};
 use otodrill_report::{Figure, Line, PlotError, TimeSeriesPlot};
-use otodrill_runtime::virtual_time::measure_fusion_noise;
+use otodrill_sim::link::measure_fusion_noise;
 use otodrill_world::world::World;
 
 use crate::procedures::Bodies;

@@ -12,12 +12,12 @@ use otodrill_formats::system::{SystemConfig, TrackerKind};
 use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Base, Img, Pat, Rob, Tcp, Tool};
 use otodrill_runtime::cycle::{ControlLoop, LoopConfig, Setup};
-use otodrill_runtime::link::{Direct, Link};
-use otodrill_runtime::lockstep::{Loopback, LoopbackError};
 use otodrill_runtime::procedure::{Event, Procedure, QualityGates, State};
 use otodrill_runtime::virtual_time::{
     RunSummary, fusion_from_static, loop_config, run, steady_operator,
 };
+use otodrill_sim::link::{Direct, SimLink};
+use otodrill_sim::lockstep::{Loopback, LoopbackError};
 use otodrill_world::cmm::measure_hole;
 use otodrill_world::phantom::lateral_block_from;
 use otodrill_world::seam::SharedWorld;
@@ -28,8 +28,7 @@ use crate::prediction::{Measured, TargetPrediction, predict_targets};
 use crate::procedures::{self as p, Bodies, ProcedureError};
 use crate::station::Station;
 
-/// Which pipeline to run: the paper's methods, or ours, component by component (issue 6,
-/// item 4): the fusion's three improvements (`Components`), the calibration's (the robot base
+/// Which pipeline to run: the paper's methods, or ours, component by component : the fusion's three improvements (`Components`), the calibration's (the robot base
 /// by Park-Martin refined jointly by least squares instead of the classic closed form of
 /// Tsai-Lenz), and a candidate for the control (the desired pose's own motion fed forward on
 /// top of the PI, which alone lags a moving target). The feed-forward is not in
@@ -112,7 +111,7 @@ pub fn open_link(
     cfg: &SystemConfig,
     world: &SharedWorld,
     wire: Wire,
-) -> Result<Box<dyn Link>, ExperimentError> {
+) -> Result<Box<dyn SimLink>, ExperimentError> {
     Ok(match wire {
         Wire::Direct => Box::new(Direct::new(world.clone())),
         Wire::Loopback => Box::new(Loopback::start(cfg, world.clone())?),
@@ -163,8 +162,6 @@ pub enum ExperimentError {
     Record(String),
     #[error("the prediction: {0}")]
     Prediction(#[from] otodrill_algorithms::prediction::PredictionError),
-    #[error("the experiment needs the simulated world behind its devices")]
-    NoWorld,
     #[error("the devices on loopback: {0}")]
     Loopback(#[from] LoopbackError),
 }
@@ -191,7 +188,7 @@ pub fn run_lateral(
         config,
         ..
     } = prepare(
-        &mut station(link.as_mut(), cfg)?,
+        &mut station(link.as_mut(), cfg),
         cfg,
         opts,
         (&img, &Isometry3::identity()),
@@ -220,15 +217,7 @@ pub fn run_lateral(
     result.predicted_top = predict_targets(&measured, &img, &at_face(0.0))?;
     result.predicted_bottom = predict_targets(&measured, &img, &at_face(-block.size_mm[2]))?;
     for (k, c) in block.channels.iter().take(n).enumerate() {
-        let s = drill_channel(
-            link.as_mut(),
-            &config,
-            &setup0,
-            &prep,
-            c.entry,
-            c.target,
-            (c.entry, c.target),
-        )?;
+        let s = drill_channel(link.as_mut(), &config, &setup0, &prep, c.entry, c.target)?;
         if s.final_state != State::Done {
             result.failed.push((
                 c.name.to_string(),
@@ -266,12 +255,9 @@ pub struct Prepared {
 }
 
 /// A station on `link`, one robot cycle per step.
-pub fn station<'a>(
-    link: &'a mut dyn Link,
-    cfg: &SystemConfig,
-) -> Result<Station<'a>, ExperimentError> {
+pub fn station<'a>(link: &'a mut dyn SimLink, cfg: &SystemConfig) -> Station<'a> {
     let cycle_us = (cfg.robot.cycle_ms * 1e3).round() as i64;
-    Station::new(link, cycle_us).ok_or(ExperimentError::NoWorld)
+    Station::new(link, cycle_us)
 }
 
 /// Calibrates (pointer, drill, robot base), registers the mounted block by its spheres
@@ -492,27 +478,25 @@ pub fn drill_setup(
     ))
 }
 
-/// Drills one channel (image coordinates `entry`, `target`; `truth_line` the same in the
-/// block frame for the true deviations) with a fresh loop; the run's summary.
+/// Drills one channel (image coordinates `entry`, `target`) with a fresh loop; the run's
+/// summary.
 pub fn drill_channel(
-    link: &mut dyn Link,
+    link: &mut dyn SimLink,
     config: &LoopConfig,
     setup0: &Setup,
     prep: &Preparation,
     entry: Point3<f64>,
     target: Point3<f64>,
-    truth_line: (Point3<f64>, Point3<f64>),
 ) -> Result<RunSummary, ExperimentError> {
-    let world = link.world().ok_or(ExperimentError::NoWorld)?.clone();
+    let world = link.world().clone();
     let (mut lp, start) = drill_setup(&world.lock(), config, setup0, prep, entry, target)?;
     let until = TimeUs(start.0 + 300_000_000);
     Ok(run(
-        link,
+        link.as_link(),
         &mut lp,
         &mut steady_operator(start, 1.0),
-        truth_line,
         until,
         None,
-        |_, _| Default::default(),
+        &mut (),
     ))
 }

@@ -12,7 +12,7 @@ use otodrill_devices::{RobotCommand, RobotState, TimeUs, TrackerFrame};
 use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Base, Ee};
 use otodrill_runtime::capture::{CaptureError, Hold};
-use otodrill_runtime::link::{Link, WireFaults};
+use otodrill_sim::link::SimLink;
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 
@@ -22,7 +22,7 @@ const SETTLE_US: i64 = 300_000;
 
 /// A link driven cycle by cycle, and the world behind it.
 pub struct Station<'a> {
-    link: &'a mut dyn Link,
+    link: &'a mut dyn SimLink,
     world: SharedWorld,
     cycle_us: i64,
     now: TimeUs,
@@ -41,17 +41,17 @@ impl Hold for Station<'_> {
 }
 
 impl<'a> Station<'a> {
-    /// `link` must have a simulated world behind it (the procedures' hands act on it).
-    pub fn new(link: &'a mut dyn Link, cycle_us: i64) -> Option<Self> {
-        let world = link.world()?.clone();
+    /// A station on `link`; the procedures' hands act on the world behind it.
+    pub fn new(link: &'a mut dyn SimLink, cycle_us: i64) -> Self {
+        let world = link.world().clone();
         let now = world.lock().now();
-        Some(Self {
+        Self {
             link,
             world,
             cycle_us,
             now,
             robot: None,
-        })
+        }
     }
 
     /// The world, for what the operator does by hand and for the truth.
@@ -62,7 +62,7 @@ impl<'a> Station<'a> {
     /// One robot cycle: the devices exchange, then `command` goes to the robot.
     fn cycle(&mut self, command: &RobotCommand) -> Option<TrackerFrame> {
         self.now = TimeUs(self.now.0 + self.cycle_us);
-        let tap = self.link.exchange(self.now, WireFaults::default());
+        let tap = self.link.exchange(self.now);
         if let Some(s) = tap.robot.as_ref().and_then(|s| s.value()) {
             self.robot = Some(s.clone());
         }

@@ -95,7 +95,7 @@ fn guided_setup(system: &str, wire: Wire) {
     };
     let (shared, block, script_end) = world(&cfg, drill);
     let mut link = open_link(&cfg, &shared, wire).unwrap();
-    let mut st = station(link.as_mut(), &cfg).unwrap();
+    let mut st = station(link.as_mut(), &cfg);
     let (b, c) = (bodies(&cfg), CaptureConfig::default());
     let mut said: Vec<String> = Vec::new();
     let mut say = |s: &str| {
@@ -210,7 +210,7 @@ fn a_wrong_sphere_is_refused_and_asked_for_again() {
     w.set_assistant(Some(Assistant::new(TimeUs(500_000), acts, seed())));
     let shared = SharedWorld::new(w);
     let mut link = open_link(&cfg, &shared, Wire::Direct).unwrap();
-    let mut st = station(link.as_mut(), &cfg).unwrap();
+    let mut st = station(link.as_mut(), &cfg);
     let (b, c) = (bodies(&cfg), CaptureConfig::default());
     let mut said: Vec<String> = Vec::new();
     let mut say = |s: &str| said.push(s.to_string());

@@ -3,8 +3,8 @@
 //!
 //! | who | angles | matrix | unit | source |
 //! |---|---|---|---|---|
-//! | KUKA (RSI `RIst`, `RKorr`) | A, B, C | Rz(A)·Ry(B)·Rx(C) | degrees | `protocols.md` §1.3 |
-//! | ART DTrack `6d` | η, θ, φ | Rx(η)·Ry(θ)·Rz(φ); `b0..b8` column-wise | degrees | `protocols.md` §4.2, verified on the public sample |
+//! | KUKA (RSI `RIst`, `RKorr`) | A, B, C | Rz(A)·Ry(B)·Rx(C) | degrees | KUKA's XYZ-ABC convention as Roboception's rc_visard documentation restates it ("KUKA XYZ-ABC format") |
+//! | ART DTrack `6d` | η, θ, φ | Rx(η)·Ry(θ)·Rz(φ); `b0..b8` column-wise | degrees | ART DTrackSDK (`DTrackDataTypes.hpp`: "rotation matrix (column-wise)"), checked on a public `6d` sample |
 //! | Mitsubishi MELFA (MXT `POSE`) | A, B, C | Rz(C)·Ry(B)·Rx(A) | radians on MXT | see [`melfa_abc_rad_to_rotation`] |
 //! | Kalman filter of sec. 5.3 | yaw, pitch, roll | Rz·Ry·Rx (Z-Y-X) | radians | our assumption: the paper names none |
 
@@ -76,7 +76,8 @@ fn rad3(v: [f64; 3]) -> [f64; 3] {
     v.map(f64::to_radians)
 }
 
-/// KUKA A, B, C in degrees: R = Rz(A)·Ry(B)·Rx(C) (intrinsic z-y'-x'', `protocols.md` §1.3).
+/// KUKA A, B, C in degrees: R = Rz(A)·Ry(B)·Rx(C) (intrinsic z-y'-x'': A about Z, B about the
+/// new Y, C about the newest X).
 pub fn kuka_abc_deg_to_rotation(abc_deg: [f64; 3]) -> Rotation3<f64> {
     zyx_to_rotation(rad3(abc_deg))
 }
@@ -111,8 +112,9 @@ pub fn rotation_to_dtrack_euler_deg(r: &Rotation3<f64>) -> [f64; 3] {
 /// the fixed x axis, then pitch B about fixed y, then yaw C about fixed z. Sources: MELFA's
 /// roll-pitch-yaw description of `A, B, C` (rotations about X, Y, Z of the base) as restated in
 /// Roboception's "Mitsubishi XYZ-ABC format" (doc.rc-visard-ng.com, pose_format_mitsubishi),
-/// which gives r_z(C) r_y(B) r_x(A) and its quaternion formulas; `protocols.md` §2.2 gives the
-/// unit (radians in the `POSE` union). The KUKA convention is the same matrix with A and C
+/// which gives r_z(C) r_y(B) r_x(A) and its quaternion formulas; the unit is radians, as in the
+/// `POSE` union of the `MXTCMD` headers (`tork-a/melfa_robot` `strdef.h`, Mitsubishi's
+/// `rt_exc_def.hpp`). The KUKA convention is the same matrix with A and C
 /// swapped.
 pub fn melfa_abc_rad_to_rotation([a, b, c]: [f64; 3]) -> Rotation3<f64> {
     zyx_to_rotation([c, b, a])
@@ -141,7 +143,7 @@ mod tests {
     use approx::assert_relative_eq;
     use nalgebra::Vector3;
 
-    /// The public DTrack `6d` sample of `protocols.md` §4.5 and what DTrackSDK printed for it.
+    /// A public DTrack2 `6d` sample (found in GitHub code) and what DTrackSDK printed for it.
     const SAMPLE_EULER_DEG: [f64; 3] = [99.1970, 6.7130, 9.6575];
     const SAMPLE_B: [f64; 9] = [
         0.979069, 0.086946, 0.184021, -0.166608, -0.176923, 0.970021, 0.116897, -0.980377,

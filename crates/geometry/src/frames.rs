@@ -1,4 +1,4 @@
-//! The coordinate frames of the system (ARCHITECTURE.md, section 3) as zero-sized types.
+//! The coordinate frames of the system as zero-sized types (see `docs/architecture.md`).
 //!
 //! They only exist as type parameters of [`crate::Transform`], so that `cam_T_tool * tcp_T_img`
 //! is a compile error instead of a wrong drill path.

@@ -1,6 +1,6 @@
 //! Layer 1 of otodrill: poses, quaternions, frames and the rotation conventions of the devices.
 //!
-//! Pure math, no I/O. Conventions (see `ARCHITECTURE.md`, section 3):
+//! Pure math, no I/O. Conventions (also in `docs/architecture.md`):
 //!
 //! - units are millimetres and radians; degrees appear only in the named device conventions of
 //!   [`euler`];

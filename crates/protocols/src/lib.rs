@@ -5,13 +5,16 @@
 //!
 //! | module | protocol | covers | source |
 //! |---|---|---|---|
-//! | [`rsi`] | KUKA RSI Ethernet XML (UDP) | `<Rob>` (RIst, RSol, AIPos, ASPos, Delay, IPOC; any order, `Type`/`TYPE`), `<Sen>` (RKorr, AK/AKorr, Stop, IPOC echoed verbatim), absolute/relative correction modes; encoders write into the caller's buffer | `protocols.md` §1.3-1.6 |
-//! | [`mxt`] | Mitsubishi MELFA real-time external control (UDP) | the 196-byte `MXTCMD` packet, both directions, data types 0-11 (POSE/JOINT/PULSE, filtered, feedback, current) | §2.2-2.3 |
-//! | [`ndi`] | NDI Combined API (serial, Vega TCP) | command framing with CRC-16/ARC, COMM baud codes, OKAY/ERRORxx/RESET/WARNING, PHSR, PHRQ, BX binary and TX ASCII replies, tool and port status, the session state machine | §3.1-3.8 |
-//! | [`dtrack`] | ART DTrack2/3 ASCII (UDP) | `fr`, `ts`, `ts2`, `6dcal`, `6d` (3 or 6 location values), `6di`, `3d`; unknown lines ignored; untracked bodies | §4.1-4.5 |
-//! | [`igtl`] | OpenIGTLink v1/v2/v3 (TCP) | 58-byte header, v3 extended header and metadata, CRC-64/ECMA-182, TRANSFORM, POSITION, STATUS, STRING, POINT, GET_/STT_/STP_/RTS_, a streaming decoder with a body-size limit | §5.1-5.5 |
+//! | [`rsi`] | KUKA RSI Ethernet XML (UDP) | `<Rob>` (RIst, RSol, AIPos, ASPos, Delay, IPOC; any order, `Type`/`TYPE`), `<Sen>` (RKorr, AK/AKorr, Stop, IPOC echoed verbatim), absolute/relative correction modes; encoders write into the caller's buffer | KUKA's RSI manuals as quoted by ROS-I `kuka_experimental`; KUKA's `kuka-external-control-sdk` |
+//! | [`mxt`] | Mitsubishi MELFA real-time external control (UDP) | the 196-byte `MXTCMD` packet, both directions, data types 0-11 (POSE/JOINT/PULSE, filtered, feedback, current) | Mitsubishi CR750/CR800 manuals (real-time external control); `tork-a/melfa_robot`, `melfa_ros2_driver` |
+//! | [`ndi`] | NDI Combined API (serial, Vega TCP) | command framing with CRC-16/ARC, COMM baud codes, OKAY/ERRORxx/RESET/WARNING, PHSR, PHRQ, BX binary and TX ASCII replies, tool and port status, the session state machine | NDI's host library `ndicapi`; `scikit-surgerynditracker`; `sawNDITracker` |
+//! | [`dtrack`] | ART DTrack2/3 ASCII (UDP) | `fr`, `ts`, `ts2`, `6dcal`, `6d` (3 or 6 location values), `6di`, `3d`; unknown lines ignored; untracked bodies | ART's `DTrackSDK` and its programmer's guide |
+//! | [`igtl`] | OpenIGTLink v1/v2/v3 (TCP) | 58-byte header, v3 extended header and metadata, CRC-64/ECMA-182, TRANSFORM, POSITION, STATUS, STRING, POINT, GET_/STT_/STP_/RTS_, a streaming decoder with a body-size limit | the OpenIGTLink specification (`Documents/Protocol/*.md`) and golden messages |
 //!
-//! Conventions (`ARCHITECTURE.md` §3): millimetres and radians in every type; degrees only on
+//! Each module's documentation names its sources in full; `docs/devices/` has one page per
+//! device.
+//!
+//! Conventions: millimetres and radians in every type; degrees only on
 //! the wire (KUKA A/B/C and axes, DTrack Euler angles, DTrack `6di` drift), converted inside the
 //! codec with the Euler conventions of [`otodrill_geometry::euler`]. Quaternions are scalar
 //! first (`[q0, qx, qy, qz]`); OpenIGTLink POSITION is reordered. Wire data never panics a

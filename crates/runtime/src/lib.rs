@@ -1,14 +1,14 @@
 //! Layer 6 of otodrill: the workstation's runtime. The safety supervisor between the controller
-//! and the robot driver, the procedure's state machine, and the control cycle that the same code
-//! runs in virtual time against the world, in lockstep over the real protocols and in real time
-//! against real devices.
+//! and the robot driver, the procedure's state machine, and the control cycle, which runs over a
+//! [`link::Link`]: real devices in real time here, simulated ones from the simulation crate
+//! (`otodrill-sim`), which attaches through the same trait and a [`link::Observer`]. Nothing
+//! here depends on a simulator.
 
 pub mod capture;
 pub mod cycle;
 pub mod evdev;
 pub mod hmi;
 pub mod link;
-pub mod lockstep;
 pub mod procedure;
 pub mod realtime;
 pub mod record;

@@ -1,4 +1,4 @@
-//! The third way to run the loop (issue 5, item 8): real devices on the wall clock. The robot
+//! The loop against real devices on the wall clock. The robot
 //! driver (KUKA RSI server or MELFA MXT client) and the tracker driver (DTrack receiver or NDI
 //! host) are polled from one thread; [`Realtime::exchange`] sleeps until the wall clock reaches
 //! the cycle's time, answering every robot message the moment it arrives (the controller's
@@ -28,9 +28,6 @@
 //! keeps what the devices report there (`otodrill run` calibrates the robot base so). Nothing
 //! supervises these moves but their own checks (a silent robot, a robot that does not come to
 //! rest, a tracker that delivers too little) and the controller's limits.
-//!
-//! Wire faults ([`WireFaults`]) are for simulators; real devices make their own, so the link
-//! ignores them.
 
 use std::time::{Duration, Instant};
 
@@ -41,10 +38,9 @@ use otodrill_devices::{
 };
 use otodrill_drivers::melfa::MelfaDriver;
 use otodrill_drivers::rsi::RsiServer;
-use otodrill_world::seam::SharedWorld;
 
 use crate::capture::{CaptureError, Hold};
-use crate::link::{Link, Tap, WireFaults};
+use crate::link::{Link, Tap};
 
 /// The longest the link waits on the robot's socket before it polls the tracker again.
 const POLL_SLICE: Duration = Duration::from_millis(1);
@@ -451,11 +447,12 @@ impl Hold for Realtime {
 }
 
 impl Link for Realtime {
-    fn world(&self) -> Option<&SharedWorld> {
-        None
+    /// The loop's time starts at zero at [`Realtime::begin`].
+    fn loop_start(&self) -> TimeUs {
+        TimeUs(0)
     }
 
-    fn exchange(&mut self, t: TimeUs, _faults: WireFaults) -> Tap {
+    fn exchange(&mut self, t: TimeUs) -> Tap {
         let due = TimeUs(t.0 + self.zero_us);
         let late = self.link_now().since(due);
         if late > self.robot.cycle_us() {

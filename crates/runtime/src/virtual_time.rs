@@ -1,8 +1,8 @@
-//! The loop in virtual time: every robot cycle the link runs the devices (the world directly,
-//! or the device simulators over their protocols in lockstep), the tracker's newest frame and
-//! the robot's state feed [`ControlLoop::cycle`], and its command goes back to the robot.
+//! The loop over a link: every robot cycle the link runs the devices (real ones on the wall
+//! clock, or simulated ones in virtual time), the tracker's newest frame and the robot's state
+//! feed [`ControlLoop::cycle`], and its command goes back to the robot. The loop's parameters
+//! come from the system file and the measured noise ([`loop_config`], [`fusion_from_static`]).
 
-use nalgebra::{Isometry3, Point3};
 use otodrill_algorithms::control::{PiGains, PiLimits};
 use otodrill_algorithms::kalman::{ChannelNoise, FusionConfig, estimate_static_noise};
 use otodrill_algorithms::patient_filter::PatientFilterParams;
@@ -10,11 +10,10 @@ use otodrill_devices::{MarkerId, RobotCommand, TimeUs, TrackerFrame};
 use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Cam, Rob, Tcp, Tool};
-use otodrill_world::world::World;
 
 use crate::cycle::{ControlLoop, Inputs, LoopConfig, Outputs};
 use crate::hmi::{Operator, Script, ScriptSegment};
-use crate::link::{Link, WireFaults};
+use crate::link::{Link, Observer};
 use crate::procedure::State;
 use crate::record::Recorder;
 use crate::safety::SafetyLimits;
@@ -83,26 +82,6 @@ pub fn loop_config(cfg: &SystemConfig, fusion: FusionConfig) -> LoopConfig {
     }
 }
 
-/// Records the optical TCP in `rob` with the robot still for `duration_us` and measures its
-/// noise (sec. 5.3: R from the tracker's noise, as the paper did), returning the fusion's
-/// configuration with that R ([`fusion_from_static`]).
-pub fn measure_fusion_noise(
-    world: &mut World,
-    ids: &[MarkerId; 3],
-    tool_t_tcp: &Transform<Tool, Tcp>,
-    duration_us: i64,
-    cfg: &SystemConfig,
-) -> Option<FusionConfig> {
-    let mut frames = Vec::new();
-    let end = world.now().0 + duration_us;
-    while world.now().0 < end {
-        let t = TimeUs(world.now().0 + 20_000);
-        world.advance_to(t);
-        frames.extend(world.tracker_mut().poll(t));
-    }
-    fusion_from_static(&frames, ids, tool_t_tcp, cfg)
-}
-
 /// The optical TCP in `rob` (`rob_T_cam cam_T_tool tool_T_tcp`) of a frame that sees both the
 /// drill's marker (`ids[0]`) and the robot base's (`ids[1]`).
 pub fn optical_tcp(
@@ -167,12 +146,6 @@ pub struct RunSummary {
     pub stopped_by: Option<&'static str>,
     pub stop_time: Option<TimeUs>,
     pub cycles: u64,
-    /// The true drill tip's largest distance from the planned line while inside the material,
-    /// and its largest depth beyond the target (both from the world's truth, block frame).
-    pub max_lateral_deviation_mm: f64,
-    pub max_depth_beyond_target_mm: f64,
-    /// The true tip at its deepest along the channel (block frame), for the target error.
-    pub deepest_tip: Option<Point3<f64>>,
     /// The cycles in which the supervisor saw evidence of some fault (before persistence).
     pub evidence: Vec<TimeUs>,
     pub outputs_last: Option<Outputs>,
@@ -190,20 +163,17 @@ pub fn steady_operator(start: TimeUs, speed_mm_s: f64) -> Script {
 }
 
 /// Runs `lp` over `link` with `operator` until the procedure is done or faulted, or `until`.
-/// `channel` is the planned line in the mounted block's frame (for the true deviations, where
-/// the link has a world). `recorder`, if given, records every cycle's inputs and outputs (it
-/// must have been created for `lp` before its first cycle; a failed write ends the recording,
-/// not the run, and is reported). `each` is called once per cycle before the devices run, with
-/// the world (where there is one) and the cycle's time, and returns the wire faults of the
-/// cycle (fault injection).
+/// `recorder`, if given, records every cycle's inputs and outputs (it must have been created for
+/// `lp` before its first cycle; a failed write ends the recording, not the run, and is
+/// reported). `observer` is told of each cycle before the devices run and after the command went
+/// out (a simulation injects its faults and keeps its truth there).
 pub fn run(
     link: &mut dyn Link,
     lp: &mut ControlLoop,
     operator: &mut dyn Operator,
-    channel: (Point3<f64>, Point3<f64>),
     until: TimeUs,
     mut recorder: Option<&mut Recorder>,
-    mut each: impl FnMut(Option<&mut World>, TimeUs) -> WireFaults,
+    observer: &mut dyn Observer,
 ) -> RunSummary {
     let cycle_us = lp.config().cycle_us;
     let mut s = RunSummary {
@@ -211,21 +181,15 @@ pub fn run(
         stopped_by: None,
         stop_time: None,
         cycles: 0,
-        max_lateral_deviation_mm: 0.0,
-        max_depth_beyond_target_mm: f64::NEG_INFINITY,
-        deepest_tip: None,
         evidence: Vec::new(),
         outputs_last: None,
         record_error: None,
     };
-    let mut t = link.world().map_or(TimeUs(0), |w| w.lock().now());
+    let mut t = link.loop_start();
     while t < until {
         t = TimeUs(t.0 + cycle_us);
-        let faults = match link.world() {
-            Some(w) => each(Some(&mut w.lock()), t),
-            None => each(None, t),
-        };
-        let tap = link.exchange(t, faults);
+        observer.before_cycle(t);
+        let tap = link.exchange(t);
         let hmi = operator.input(t, cycle_us as f64 * 1e-6);
         if operator.wants_to_stop() {
             link.send(t, &RobotCommand::Hold, false);
@@ -248,9 +212,7 @@ pub fn run(
             recorder = None;
         }
         link.send(t, &out.command, out.spindle_on);
-        if let Some(w) = link.world() {
-            track_truth(&w.lock(), channel, &out, &mut s);
-        }
+        observer.after_cycle(t, &out);
         if !lp.supervisor().findings(&out.evidence).is_empty() {
             s.evidence.push(t);
         }
@@ -268,33 +230,4 @@ pub fn run(
         }
     }
     s
-}
-
-/// Updates the true deviations from the world's truth while the drill is in the material.
-fn track_truth(
-    world: &World,
-    (entry, target): (Point3<f64>, Point3<f64>),
-    out: &Outputs,
-    s: &mut RunSummary,
-) {
-    if !matches!(out.state, State::Drilling | State::Retracting) {
-        return;
-    }
-    let Some(cam_t_block) = world.cam_t_block() else {
-        return;
-    };
-    let tip: Isometry3<f64> = cam_t_block.inverse() * world.true_tcp();
-    let p = Point3::from(tip.translation.vector);
-    let dir = (target - entry).normalize();
-    let along = (p - entry).dot(&dir);
-    if along < 0.0 {
-        return;
-    }
-    let lateral = ((p - entry) - dir * along).norm();
-    s.max_lateral_deviation_mm = s.max_lateral_deviation_mm.max(lateral);
-    let beyond = along - (target - entry).norm();
-    if beyond > s.max_depth_beyond_target_mm {
-        s.max_depth_beyond_target_mm = beyond;
-        s.deepest_tip = Some(p);
-    }
 }

@@ -36,7 +36,7 @@ use otodrill_geometry::frames::{Base, Cam, Ee, Img, Pat, Rob, Tcp, Tool};
 use otodrill_protocols::rsi::CorrectionMode as RsiMode;
 use otodrill_runtime::cycle::{ControlLoop, Setup};
 use otodrill_runtime::hmi::{HmiInput, KeyboardConfig, Operator};
-use otodrill_runtime::link::{Link, Tap, WireFaults};
+use otodrill_runtime::link::{Link, Tap};
 use otodrill_runtime::procedure::{Event, Procedure, QualityGates};
 use otodrill_runtime::realtime::{AtRest, Realtime, RealtimeRobot, Spindle, StepLimits};
 use otodrill_runtime::record::Recorder;
@@ -44,7 +44,6 @@ use otodrill_runtime::terminal::TerminalOperator;
 use otodrill_runtime::virtual_time::{
     RunSummary, fusion_from_static, loop_config, run as run_loop, steady_operator,
 };
-use otodrill_world::seam::SharedWorld;
 use serde_json::{Value, json};
 
 use super::run_guided::{self, GuidedArgs, GuidedPlan};
@@ -641,12 +640,12 @@ struct Session {
 }
 
 impl Link for Session {
-    fn world(&self) -> Option<&SharedWorld> {
-        None
+    fn loop_start(&self) -> TimeUs {
+        self.link.loop_start()
     }
 
-    fn exchange(&mut self, t: TimeUs, faults: WireFaults) -> Tap {
-        let tap = self.link.exchange(t, faults);
+    fn exchange(&mut self, t: TimeUs) -> Tap {
+        let tap = self.link.exchange(t);
         if let Some(s) = &mut self.stream {
             s.cycle(t, tap.frame.as_ref());
         }
@@ -963,7 +962,6 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     } = connect(&a, &mut plan)?;
     let mut keys_or_script = operator(&plan.operator)?;
     let (until, recording) = (plan.until, plan.recording.clone());
-    let line = (plan.trajectory.entry_lps_mm, plan.trajectory.target_lps_mm);
     let mut lp = control_loop(&plan, &setup, &frames)?;
     let mut recorder = Recorder::create(&recording, lp.config(), lp.setup(), lp.procedure())?;
     let stream = igtl.map(|server| {
@@ -989,10 +987,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         &mut session,
         &mut lp,
         &mut op,
-        line,
         until,
         Some(&mut recorder),
-        |_, _| WireFaults::default(),
+        &mut (),
     );
     // The terminal is restored before the robot is told to stop.
     drop(keys_or_script);

@@ -9,11 +9,11 @@ use std::sync::atomic::AtomicBool;
 use std::time::Duration;
 
 use anyhow::Context;
-use otodrill_drivers::melfa::sim::{MelfaSim, MelfaSimConfig};
-use otodrill_drivers::rsi::PoseIntegrator;
-use otodrill_drivers::rsi::sim::{LateCounting, RsiSim, RsiSimConfig};
-use otodrill_drivers::seam::RobotTruth;
 use otodrill_protocols::rsi::CorrectionMode;
+use otodrill_sim::melfa::{MelfaSim, MelfaSimConfig};
+use otodrill_sim::pose::PoseIntegrator;
+use otodrill_sim::rsi::{LateCounting, RsiSim, RsiSimConfig};
+use otodrill_sim::seam::RobotTruth;
 
 #[derive(clap::Subcommand)]
 pub enum Command {

@@ -8,10 +8,10 @@ use std::time::Duration;
 
 use anyhow::Context;
 use otodrill_devices::MarkerId;
-use otodrill_drivers::dtrack::sim::{DtrackSim, DtrackSimConfig};
-use otodrill_drivers::ndi::script::ScriptedTracker;
-use otodrill_drivers::ndi::{NdiDevice, NdiDeviceConfig, NdiSim};
-use otodrill_drivers::seam::TrackerTruth;
+use otodrill_sim::dtrack::{DtrackSim, DtrackSimConfig};
+use otodrill_sim::ndi::{NdiDevice, NdiDeviceConfig, NdiSim};
+use otodrill_sim::script::ScriptedTracker;
+use otodrill_sim::seam::TrackerTruth;
 
 #[derive(clap::Subcommand)]
 pub enum Command {

@@ -16,8 +16,6 @@
 //!   oversize, truncated lines, NaN/inf, a matrix that is not a rotation) are typed errors,
 //!   counted and logged; the next good datagram is used.
 
-pub mod sim;
-
 use std::collections::BTreeSet;
 use std::io;
 use std::net::{SocketAddr, UdpSocket};
@@ -28,7 +26,7 @@ use otodrill_devices::{
 use otodrill_geometry::Transform;
 use otodrill_protocols::dtrack::{self, BodyState, DtrackError, Frame, MAX_DATAGRAM};
 
-use crate::ndi::faults::{FaultKind, FaultLog};
+use crate::faults::{FaultKind, FaultLog};
 use crate::udp::recv_datagram;
 
 /// Receiver settings.

@@ -24,7 +24,7 @@ use otodrill_protocols::igtl::{
     StreamDecoder, Timestamp,
 };
 
-use crate::ndi::faults::{FaultKind, FaultLog};
+use crate::faults::{FaultKind, FaultLog};
 
 /// The OpenIGTLink default port (Slicer, PLUS).
 pub const DEFAULT_PORT: u16 = 18944;

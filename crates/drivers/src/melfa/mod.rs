@@ -16,8 +16,6 @@
 //! than three link cycles (after the first answer) is [`DeviceError::Lost`]; before the first
 //! answer the first packet is re-sent every three link cycles.
 
-pub mod sim;
-
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::time::Duration;
 

@@ -28,8 +28,8 @@ use otodrill_protocols::ndi::{
     reply_len,
 };
 
-use super::faults::{FaultKind, FaultLog};
 use super::link::{NdiLink, SerialLink, TcpLink, write_all_within};
+use crate::faults::{FaultKind, FaultLog};
 use crate::url::DeviceUrl;
 
 /// BX (binary, the default of sksurgery) or TX (ASCII).

@@ -32,7 +32,7 @@ pub trait NdiLink: Send {
     fn baud(&self) -> Option<u32>;
 }
 
-pub(crate) fn read_nonblocking(r: &mut impl Read, buf: &mut Vec<u8>) -> io::Result<usize> {
+pub fn read_nonblocking(r: &mut impl Read, buf: &mut Vec<u8>) -> io::Result<usize> {
     let mut chunk = [0u8; 4096];
     let mut total = 0;
     loop {

@@ -22,7 +22,6 @@
 //!   cycles of silence make `poll` return [`DeviceError::Lost`] and drop any queued correction.
 
 pub mod motion;
-pub mod sim;
 
 use crate::robot_poll::outcome;
 use crate::udp::recv_datagram;
@@ -39,7 +38,7 @@ use otodrill_protocols::rsi::{
     SenFormat, decode_rob, encode_sen,
 };
 
-pub use motion::{Limited, PoseIntegrator};
+pub use motion::Limited;
 
 /// How the server talks to the controller. Every field mirrors a setting of the controller's
 /// RSI configuration (docs/devices/kuka-rsi.md).

@@ -1,6 +1,6 @@
 //! Differential motion of the TCP in BASE, shared by the robot drivers and simulators.
 //!
-//! Convention (issue 3, "Correction frame and mode are explicit"): a correction moves the TCP,
+//! Convention (the correction frame and mode are explicit): a correction moves the TCP,
 //! which is the robot's TOOL frame, and is expressed in the robot's BASE frame. An increment is
 //! `[dx, dy, dz]` mm plus a rotation vector `w` rad, both in BASE; the rotation turns the tool
 //! about its own origin (the drill tip), so the tip moves by `dx, dy, dz` only:
@@ -9,9 +9,6 @@
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
 use otodrill_devices::{DeviceError, Robot, RobotCommand, RobotState, Sample, TimeUs};
-use otodrill_geometry::Transform;
-
-use crate::seam::RobotTruth;
 
 /// `pose` moved by the increment `d` (mm, BASE) and turned by the rotation vector `w` (rad,
 /// BASE) about its own origin.
@@ -65,80 +62,6 @@ pub fn clamp_increment(v: &Vector6<f64>, max_mm: f64, max_rad: f64) -> (Vector6<
         cut = true;
     }
     (increment6(&d, &w), cut)
-}
-
-/// The simplest robot truth: a Cartesian pose integrator ("a robot simulator may move its
-/// Cartesian pose directly until the world's kinematics exist"). Every correction is applied
-/// exactly and at once; the joints are fixed numbers for the reports.
-#[derive(Debug, Clone)]
-pub struct PoseIntegrator {
-    pose: Isometry3<f64>,
-    start: Isometry3<f64>,
-    joints_rad: [f64; 6],
-    cycle: u64,
-}
-
-impl PoseIntegrator {
-    /// Starts at `pose` (BASE to TCP) with these joint angles.
-    pub fn new(pose: Isometry3<f64>, joints_rad: [f64; 6]) -> Self {
-        Self {
-            pose,
-            start: pose,
-            joints_rad,
-            cycle: 0,
-        }
-    }
-
-    /// A KR 3-like start: the TCP 540 mm in front of the base at 915 mm height, pointing down
-    /// (the pose of the public `<Rob>` sample, protocols.md §1.3).
-    pub fn kr3_home() -> Self {
-        let r = otodrill_geometry::euler::kuka_abc_deg_to_rotation([180.0, 0.0, 180.0]);
-        Self::new(
-            Isometry3::from_parts(
-                Translation3::new(540.4, 0.0, 915.0),
-                UnitQuaternion::from_rotation_matrix(&r),
-            ),
-            [
-                0.0,
-                -90f64.to_radians(),
-                90f64.to_radians(),
-                0.0,
-                90f64.to_radians(),
-                0.0,
-            ],
-        )
-    }
-
-    pub fn pose(&self) -> Isometry3<f64> {
-        self.pose
-    }
-
-    pub fn start(&self) -> Isometry3<f64> {
-        self.start
-    }
-
-    /// The total motion since the start, `[t; w]` in the convention of [`increment_between`].
-    pub fn offset(&self) -> Vector6<f64> {
-        increment_between(&self.start, &self.pose)
-    }
-}
-
-impl RobotTruth for PoseIntegrator {
-    fn state(&mut self, _now: TimeUs) -> RobotState {
-        self.cycle += 1;
-        RobotState {
-            measured_cp: Transform::from_isometry(self.pose),
-            joints_rad: self.joints_rad,
-            cycle: self.cycle,
-        }
-    }
-
-    fn correct(&mut self, increment: &Vector6<f64>) {
-        if increment.iter().all(|x| x.is_finite()) {
-            let (d, w) = split6(increment);
-            self.pose = apply_increment(&self.pose, &d, &w);
-        }
-    }
 }
 
 /// A decorator that limits every [`RobotCommand::Step`] to `max_step_mm` and `max_step_rad`
@@ -226,7 +149,10 @@ mod tests {
 
     #[test]
     fn increments_compose_and_invert() {
-        let p0 = PoseIntegrator::kr3_home().pose();
+        let p0 = Isometry3::from_parts(
+            Translation3::new(540.4, 0.0, 915.0),
+            UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0),
+        );
         let d = Vector3::new(1.0, -2.0, 0.5);
         let w = Vector3::new(0.01, 0.02, -0.03);
         let p1 = apply_increment(&p0, &d, &w);

@@ -1,12 +1,18 @@
-//! ART DTrack2/DTRACK3 ASCII UDP output (`protocols.md` §4): one datagram per frame, one
-//! record per line (CR and/or LF). Parsed: `fr`, `ts`, `ts2` (with latency), `6dcal`, `6d`
-//! (location with 3 or 6 values), `6di`, `3d`; every other line is ignored and counted (§4.1:
+//! ART DTrack2/DTRACK3 ASCII UDP output: one datagram per frame, one record per line (CR
+//! and/or LF). Parsed: `fr`, `ts`, `ts2` (with latency), `6dcal`, `6d` (location with 3 or 6
+//! values), `6di`, `3d`; every other line is ignored and counted (DTrackSDK's parser: such lines
 //! "could be valid in future DTracks"). Extra values inside a block are ignored, as DTrackSDK's
-//! `string_get_block` does (§4.2). [`encode`] writes frames for the tracker simulator.
+//! `string_get_block` does. [`encode`] writes frames for the tracker simulator.
 //!
-//! A body absent from `6d` is not tracked (§4.3): [`Frame::body`] says so for every id below
-//! `6dcal`. Rotation: `b0..b8` column-wise, R = Rx(η)·Ry(θ)·Rz(φ) for the optional Euler triple,
-//! via [`otodrill_geometry::euler`]. Locations mm; angles radians here, degrees on the wire.
+//! A body absent from `6d` is not tracked (as DTrackSDK's `parseLine_6d` and `endFrame` treat
+//! it): [`Frame::body`] says so for every id below `6dcal`. Rotation: `b0..b8` column-wise,
+//! R = Rx(η)·Ry(θ)·Rz(φ) for the optional Euler triple, via [`otodrill_geometry::euler`].
+//! Locations mm; angles radians here, degrees on the wire.
+//!
+//! Sources: ART's DTrack2 / DTRACK3 output format as implemented by ART's own SDK
+//! (`ar-tracking/DTrackSDK`: `src/DTrackParser.cpp`, `src/DTrackParse.cpp`,
+//! `include/DTrackDataTypes.hpp`, `doc/DTrackSDK_Programmers-Guide.pdf`). See
+//! `docs/devices/art-dtrack.md`.
 
 mod encode;
 mod parse;
@@ -19,7 +25,7 @@ use otodrill_geometry::GeometryError;
 use otodrill_geometry::euler::dtrack_columnwise_to_rotation;
 use otodrill_geometry::pose::rotation_from_matrix;
 
-/// DTrackSDK's default receive buffer (§4.1); longer datagrams are refused.
+/// DTrackSDK's default receive buffer (`DEFAULT_UDP_BUFSIZE`); longer datagrams are refused.
 pub const MAX_DATAGRAM: usize = 32_768;
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -38,7 +44,7 @@ pub enum DtrackError {
     Duplicate(&'static str),
 }
 
-/// `ts2 <sec> <usec> <latency_usec>` (§4.2).
+/// `ts2 <sec> <usec> <latency_usec>`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct Ts2 {
     pub sec: u64,
@@ -46,7 +52,7 @@ pub struct Ts2 {
     pub latency_us: u32,
 }
 
-/// A `6d` standard body (§4.2).
+/// A `6d` standard body.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Body {
     /// 0-based.
@@ -73,7 +79,7 @@ impl Body {
     }
 }
 
-/// `6di` tracking state (§4.2).
+/// `6di` tracking state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum InertialState {
     NotTracked,

@@ -1,4 +1,4 @@
-//! Line and block parsing (§4.2).
+//! Line and block parsing (`[...]` blocks, as DTrackSDK's `string_get_block`).
 
 use super::{Body, DtrackError, Frame, InertialBody, InertialState, Marker, Ts2};
 

@@ -1,14 +1,16 @@
-//! The public sample of `protocols.md` §4.5, the §4.3 missing-body rules, errors, properties.
+//! A public DTrack2 frame, the missing-body rules, errors, properties.
 
 use approx::assert_relative_eq;
 use proptest::prelude::*;
 
 use super::*;
 
-/// §4.5 public sample, verbatim (the `6dmt2` line is cut in the source, so it ends in `...`).
+/// A DTrack2-format frame found in public GitHub code, verbatim (the `6dmt2` line is cut in the
+/// source, so it ends in `...`).
 const SAMPLE: &str = "fr 3823\nts 44597.741924\n6dcal 1\n6df2 1 1 [0 -1.000 8 3][0.000 0.000 0.000][0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 0.000000 0.000000][0 0.00 0.00 0.00]\n6d 1 [0 1.000][84.203 37.681 172.102 99.1970 6.7130 9.6575][0.979069 0.086946 0.184021 -0.166608 -0.176923 0.970021 0.116897 -0.980377 -0.158734]\n3d 0\n6dmt2 1 1 [0 -1.000 1 0.000][...]...";
 
-/// §4.5 loopback variant sent to DTrackSDK: `6dcal 2`, the `6d` line, `3d 1`, CRLF.
+/// A variant that DTrackSDK's `example_listening` parsed on loopback: `6dcal 2`, the `6d` line,
+/// `3d 1`, CRLF.
 const LOOPBACK: &str = "fr 3823\r\nts 44597.741924\r\n6dcal 2\r\n6d 1 [0 1.000][84.203 37.681 172.102 99.1970 6.7130 9.6575][0.979069 0.086946 0.184021 -0.166608 -0.176923 0.970021 0.116897 -0.980377 -0.158734]\r\n3d 1 [12 1.000][10.0 20.0 30.0]\r\n";
 
 #[test]
@@ -26,7 +28,8 @@ fn s4_5_public_sample() {
     );
     let e = b.euler_rad.unwrap();
     assert_relative_eq!(e[0], 99.197f64.to_radians());
-    // Matrix column-wise and Euler Rx·Ry·Rz agree (§4.2 [V]).
+    // Matrix column-wise and Euler Rx·Ry·Rz agree (checked on this sample; row-wise or Z-Y-X
+    // do not).
     let from_euler = otodrill_geometry::euler::dtrack_euler_deg_to_rotation(e.map(f64::to_degrees));
     assert_relative_eq!(b.rotation_matrix(), *from_euler.matrix(), epsilon = 2e-5);
     assert_eq!(

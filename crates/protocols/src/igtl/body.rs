@@ -1,4 +1,4 @@
-//! Message bodies (§5.4). Numbers big-endian; f32 on the wire, f64 here.
+//! Message bodies. Numbers big-endian; f32 on the wire, f64 here.
 
 use nalgebra::{Isometry3, Matrix3, Translation3};
 use otodrill_geometry::GeometryError;
@@ -38,7 +38,7 @@ pub struct PositionBody {
     pub quaternion_wxyz: [f64; 4],
 }
 
-/// STATUS code (§5.4).
+/// STATUS code (`status.md`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct StatusCode(pub u16);
 
@@ -124,7 +124,7 @@ const QUERY_PREFIXES: [(QueryKind, &str); 4] = [
     (QueryKind::Ready, "RTS_"),
 ];
 
-/// A query message: `GET_TRANS`, `STT_TDATA`, `RTS_TDATA`... (§5.4). The body is kept raw
+/// A query message: `GET_TRANS`, `STT_TDATA`, `RTS_TDATA`... (`query.md`). The body is kept raw
 /// (STT_TDATA carries RESOL and COORD_NAME; RTS_ one status byte).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Query {

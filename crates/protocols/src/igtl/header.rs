@@ -1,4 +1,5 @@
-//! The 58-byte header (§5.2) and the v3 extended header and metadata (§5.3).
+//! The 58-byte header and the v3 extended header and metadata (`header.md` of the OpenIGTLink
+//! specification).
 
 use super::body::Body;
 use super::{DecoderConfig, IgtlError, Message, MetaEntry, crc64};
@@ -135,7 +136,7 @@ pub(super) fn decode_with_body(
     })
 }
 
-/// Splits a v3 body into content, MESSAGE_ID and metadata (§5.3).
+/// Splits a v3 body into content, MESSAGE_ID and metadata.
 fn split_v3(body: &[u8]) -> Result<(&[u8], u32, Vec<MetaEntry>), IgtlError> {
     let bad = IgtlError::Garbage("v3 extended header");
     if body.len() < EXT_HEADER_LEN {

@@ -1,10 +1,16 @@
-//! OpenIGTLink v1/v2/v3 (`protocols.md` §5): the 58-byte big-endian header (§5.2), the v3
-//! extended header and metadata (§5.3), the bodies TRANSFORM, POSITION, STATUS, STRING, POINT
-//! and the `GET_`/`STT_`/`STP_`/`RTS_` queries (§5.4), with CRC-64/ECMA-182 over the body,
+//! OpenIGTLink v1/v2/v3: the 58-byte big-endian header, the v3 extended header and metadata,
+//! the bodies TRANSFORM, POSITION, STATUS, STRING, POINT and the `GET_`/`STT_`/`STP_`/`RTS_`
+//! queries, with CRC-64/ECMA-182 over the body,
 //! verified on receive unless configured off. Other types are kept as raw bytes.
 //! [`StreamDecoder`] turns arbitrary TCP chunks into whole messages.
 //!
 //! Units: mm. POSITION's quaternion is `ox, oy, oz, w` on the wire and scalar first here.
+//!
+//! Sources: the protocol specification in `openigtlink/OpenIGTLink`
+//! (`Documents/Protocol/header.md`, `transform.md`, `position.md`, `status.md`, `string.md`,
+//! `point.md`, `query.md`, `timestamp.md`), its C library (`Source/igtlutil/igtl_util.c` for the
+//! CRC) and its golden messages (`Testing/igtlutil/igtl_test_data_*.h`). See
+//! `docs/devices/openigtlink.md`.
 
 mod body;
 mod header;
@@ -17,7 +23,8 @@ pub use body::{
 pub use header::{HEADER_LEN, Header, Timestamp};
 pub use stream::StreamDecoder;
 
-/// CRC-64/ECMA-182 (§5.2): poly 0x42F0E1EBA9EA3693, init 0, no reflection, no final XOR.
+/// CRC-64/ECMA-182 (`igtl_util.c`'s `crc64`): poly 0x42F0E1EBA9EA3693, init 0, no reflection,
+/// no final XOR.
 pub const CRC64: crc::Crc<u64> = crc::Crc::<u64>::new(&crc::CRC_64_ECMA_182);
 
 pub fn crc64(bytes: &[u8]) -> u64 {
@@ -50,7 +57,8 @@ pub enum IgtlError {
 /// Receive-side settings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct DecoderConfig {
-    /// Check the header CRC against the body (§5.2: "verify on receive, configurable").
+    /// Check the header CRC against the body. Many peers do not (pyigtl never checks it, PLUS
+    /// has `IgtlMessageCrcCheckEnabled` off by default), hence the switch.
     pub verify_crc: bool,
     /// Largest BODY_SIZE accepted; bigger messages are skipped with [`IgtlError::Oversize`].
     pub max_body_size: u64,
@@ -65,7 +73,7 @@ impl Default for DecoderConfig {
     }
 }
 
-/// One v3 metadata entry (§5.3). `encoding` is an IANA MIBenum (3 US-ASCII, 106 UTF-8).
+/// One v3 metadata entry. `encoding` is an IANA MIBenum (3 US-ASCII, 106 UTF-8).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct MetaEntry {
     pub key: String,

@@ -1,4 +1,4 @@
-//! Whole messages from arbitrary TCP chunks (§5.1: no framing beyond BODY_SIZE).
+//! Whole messages from arbitrary TCP chunks (the stream has no framing beyond BODY_SIZE).
 
 use super::header::{HEADER_LEN, Header, decode_with_body};
 use super::{DecoderConfig, IgtlError, Message};

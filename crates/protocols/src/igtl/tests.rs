@@ -1,4 +1,5 @@
-//! Golden vectors of `protocols.md` §5.5 (all five), §5.2 CRC, streaming, errors, properties.
+//! OpenIGTLink's golden messages (`Testing/igtlutil/igtl_test_data_*.h`: TRANSFORM, TRANSFORM
+//! v3, STATUS, STRING, POSITION), the CRC-64 check value, streaming, errors, properties.
 
 use proptest::prelude::*;
 
@@ -55,8 +56,8 @@ fn s5_2_crc64_check_value() {
 fn s5_5_transform() {
     let bytes = golden("TRANSFORM", &hex(TRANSFORM_BODY), 0xf6dd_2b8e_b4df_6dd2, 1);
     assert_eq!(bytes.len(), 106);
-    // protocols.md §5.5 prints the DEVICE_NAME field with 21 bytes (one "00" too many); the
-    // field is 20 bytes (§5.2) and the total 106, so the corrected header is checked here.
+    // DEVICE_NAME is 20 bytes (`header.md`) and the whole message 106: the header below is
+    // the golden one with its name field padded to exactly 20 bytes.
     assert_eq!(&bytes[..58], hex("0001 5452414e53464f524d000000 4465766963654e616d6500000000000000000000 00000000499602d4 0000000000000030 f6dd2b8eb4df6dd2").as_slice());
     let m = round_trip(&bytes);
     assert_eq!(

@@ -1,10 +1,11 @@
-//! Byte layout of `MXTCMD` (§2.2): exact offsets, little-endian, natural alignment.
+//! Byte layout of `MXTCMD`: exact offsets, little-endian, natural alignment.
 
 use super::{
     Command, DataType, IoType, Layout, MelfaPose, MxtError, PACKET_LEN, Packet, Slot, SlotData,
 };
 
-/// Offsets of the fields (§2.2 table).
+/// Offsets of the fields (`sizeof` and `offsetof` of the C struct with natural alignment; they
+/// match the explicit `reserve` fields of Mitsubishi's `rt_exc_def.hpp`).
 mod off {
     pub const COMMAND: usize = 0;
     pub const SEND_TYPE: usize = 2;

@@ -1,11 +1,18 @@
-//! Mitsubishi MELFA real-time external control (`Mxt`), `protocols.md` §2: the 196-byte
-//! little-endian `MXTCMD` packet, the same layout in both directions (PC command, controller
-//! monitor). Every `dat` slot is typed by the type id beside it (§2.2: `SendType` for `dat`,
-//! `RecvType1..3` for `dat1..3`), so one codec serves the driver and the simulator.
+//! Mitsubishi MELFA real-time external control (`Mxt`): the 196-byte little-endian `MXTCMD`
+//! packet, the same layout in both directions (PC command, controller monitor). Every `dat`
+//! slot is typed by the type id beside it (`SendType` for `dat`, `RecvType1..3` for
+//! `dat1..3`), so one codec serves the driver and the simulator.
 //!
 //! Units: POSE x, y, z mm and a, b, c **radians** (R = Rz(C)·Ry(B)·Rx(A), see
 //! [`otodrill_geometry::euler::melfa_abc_rad_to_rotation`]); JOINT radians (linear J7/J8 mm);
 //! PULSE motor pulses, or % for the current types 10/11. f32 on the wire, f64 here.
+//!
+//! Sources: the real-time external control chapter of Mitsubishi's CR750/CR751 and CR800
+//! controller manuals (field meanings, "little-endian, 196 bytes fixed"); the `MXTCMD` struct
+//! in `tork-a/melfa_robot` (`melfa_driver/include/melfa_driver/strdef.h`) and in Mitsubishi's
+//! own ROS 2 driver (`Mitsubishi-Electric-Asia/melfa_ros2_driver`, `rt_exc_def.hpp`, with
+//! explicit `reserve` fields at the same offsets); the packet sequences of both drivers. See
+//! `docs/devices/melfa-mxt.md`.
 
 mod codec;
 
@@ -14,7 +21,7 @@ pub use codec::{decode, encode};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use otodrill_geometry::euler::{melfa_abc_rad_to_rotation, rotation_to_melfa_abc_rad};
 
-/// `sizeof(MXTCMD)` (§2.2).
+/// `sizeof(MXTCMD)` with natural alignment.
 pub const PACKET_LEN: usize = 196;
 
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -35,7 +42,7 @@ pub enum MxtError {
     MismatchedData(DataType),
 }
 
-/// `Command` (§2.2).
+/// `Command`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Command {
     /// 0 `MXT_CMD_NULL`: no motion command.
@@ -65,7 +72,7 @@ impl Command {
     }
 }
 
-/// Data-type ids 0..11 (§2.2).
+/// Data-type ids 0..11, as in both drivers' headers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum DataType {
     Null,
@@ -135,7 +142,7 @@ impl DataType {
     }
 }
 
-/// `SendIOType` / `RecvIOType` (§2.2).
+/// `SendIOType` / `RecvIOType`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum IoType {
     None,
@@ -233,7 +240,7 @@ impl Slot {
     }
 }
 
-/// One `MXTCMD` packet (§2.2). Field comments give the command (PC → robot) meaning.
+/// One `MXTCMD` packet. Field comments give the command (PC → robot) meaning.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Packet {
     pub command: Command,
@@ -255,7 +262,8 @@ pub struct Packet {
 }
 
 impl Packet {
-    /// tork-a's first packet (§2.3): no motion, no data, ask for JOINT.
+    /// tork-a's first packet (`melfa_hardware_interface.cpp`): no motion, no data, ask for
+    /// JOINT.
     pub fn first(recv_type: DataType) -> Self {
         Self {
             command: Command::Null,

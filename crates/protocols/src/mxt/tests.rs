@@ -1,10 +1,10 @@
-//! `protocols.md` §2.2 layout checks and §2.3 sequences, error cases, property tests.
+//! `MXTCMD` layout checks, the ROS drivers' packet sequences, error cases, property tests.
 
 use proptest::prelude::*;
 
 use super::*;
 
-/// Packs values in the order of melfapy's struct format string (§2.2 sources):
+/// Packs values in the order of melfapy's struct format string (PyPI `melfapy`):
 /// `<HHHHffffffffIIHHHHHHLHHffffffffIIHHffffffffIIHHffffffffII`, independent of our offsets.
 enum V {
     H(u16),
@@ -30,7 +30,8 @@ fn joints_then_two_words(j: [f32; 8]) -> Vec<V> {
     v
 }
 
-/// The tork-a loop packet of §2.3: MOVE, SendType 2, RecvType 2, RecvType1..3 = 5, 8, 11.
+/// tork-a's loop packet (`melfa_hardware_interface.cpp`): MOVE, SendType 2, RecvType 2,
+/// RecvType1..3 = 5, 8, 11.
 fn torka_loop_bytes(j: [f32; 8], c_count: u32) -> Vec<u8> {
     let mut v = vec![V::H(1), V::H(2), V::H(2), V::H(0)];
     v.extend(joints_then_two_words(j));

@@ -1,5 +1,5 @@
-//! BX binary reply (`protocols.md` §3.7): `C4 A5`, body length u16, header CRC u16, body, body
-//! CRC u16, all little-endian. Supported options: 0x0001 (transforms) and 0x0800 (report
+//! BX binary reply (ndicapi's `ndiBXHelper`): `C4 A5`, body length u16, header CRC u16, body,
+//! body CRC u16, all little-endian. Supported options: 0x0001 (transforms) and 0x0800 (report
 //! out-of-volume transforms, which changes no layout); other blocks are refused.
 
 use super::command::ReplyOptions;

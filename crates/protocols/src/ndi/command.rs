@@ -1,18 +1,19 @@
-//! Host commands and their framing (`protocols.md` §3.1, §3.2, §3.4, §3.5).
+//! Host commands and their framing: the COMM link parameters, the two command forms, the
+//! session's commands and the TX/BX reply options.
 
 use super::{Cursor, NdiError, crc16, parse_hex, push_hex};
 
 /// Longest command line accepted, CR included (PVWR is 144 bytes).
 pub const MAX_COMMAND: usize = 256;
 
-/// `CMD:args` + CRC (the form ndicapi sends) or `CMD args` without CRC (sawNDITracker), §3.2.
+/// `CMD:args` + CRC (the form ndicapi sends) or `CMD args` without CRC (sawNDITracker).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Framing {
     Crc,
     Space,
 }
 
-/// COMM baud digit (§3.1).
+/// COMM baud digit (ndicapi's `ndiCOMMHelper`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Baud {
     B9600,
@@ -66,7 +67,7 @@ pub enum StopBits {
     Two,
 }
 
-/// The five COMM digits (§3.1): baud, data bits (8 or 7), parity, stop bits, handshake.
+/// The five COMM digits: baud, data bits (8 or 7), parity, stop bits, handshake.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct CommSettings {
     pub baud: Baud,
@@ -77,7 +78,7 @@ pub struct CommSettings {
 }
 
 impl CommSettings {
-    /// Power-up and post-reset setting: 9600 8N1, no handshake (§3.1).
+    /// Power-up and post-reset setting: 9600 8N1, no handshake.
     pub const DEFAULT: CommSettings = CommSettings {
         baud: Baud::B9600,
         seven_data_bits: false,
@@ -140,7 +141,7 @@ impl CommSettings {
     }
 }
 
-/// `PHSR` filter (§3.4).
+/// `PHSR` filter.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum PhsrFilter {
     /// 00: all allocated handles.
@@ -169,7 +170,7 @@ impl PhsrFilter {
     }
 }
 
-/// Tracking priority of `PENA` (§3.4).
+/// Tracking priority of `PENA`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Priority {
     Static,
@@ -187,7 +188,7 @@ impl Priority {
     }
 }
 
-/// TX/BX reply option bits (§3.5).
+/// TX/BX reply option bits (ndicapi's `NDI_XFORMS_AND_STATUS` ... defines).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ReplyOptions(pub u16);
 
@@ -202,7 +203,7 @@ impl ReplyOptions {
     pub const DEFAULT: ReplyOptions = ReplyOptions(0x0801);
 }
 
-/// The commands of the session sequence (§3.4) plus `APIREV`, `VER`, `BEEP`, `PHF`, `PDIS`.
+/// The commands of the session sequence plus `APIREV`, `VER`, `BEEP`, `PHF`, `PDIS`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Command {
     Init,
@@ -300,7 +301,7 @@ impl Command {
         }
     }
 
-    /// The passive-tool PHRQ of §3.4.
+    /// The passive-tool PHRQ (`PHRQ:*********1****`, as scikit-surgerynditracker sends it).
     pub fn phrq_passive() -> Self {
         Command::Phrq(*b"*********1****")
     }
@@ -340,7 +341,7 @@ impl Command {
     }
 }
 
-/// Appends `cmd` in `framing`, CR included, to `out` (§3.2): `INIT:E3A5\r`, `TX 0801\r`.
+/// Appends `cmd` in `framing`, CR included, to `out`: `INIT:E3A5\r`, `TX 0801\r`.
 pub fn encode_command(cmd: &Command, framing: Framing, out: &mut Vec<u8>) -> Result<(), NdiError> {
     let start = out.len();
     out.extend_from_slice(cmd.kind().name().as_bytes());

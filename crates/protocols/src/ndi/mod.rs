@@ -1,11 +1,17 @@
-//! NDI Combined API (Polaris, Vega, Aurora), `protocols.md` §3, both directions: the host
-//! encodes [`Command`]s and decodes [`Reply`]s; the device simulator decodes commands and
-//! encodes replies. [`Session`] is the command sequence of §3.4 as a state machine.
+//! NDI Combined API (Polaris, Vega, Aurora), both directions: the host encodes [`Command`]s and
+//! decodes [`Reply`]s; the device simulator decodes commands and encodes replies. [`Session`]
+//! is the start-up sequence (reset, `INIT`, `COMM`, tool ports, `TSTART`) as a state machine.
 //!
-//! - Framing (§3.2): `CMD:args` + CRC-16/ARC as 4 uppercase hex + CR, or `CMD args` + CR with no
+//! - Framing: `CMD:args` + CRC-16/ARC as 4 uppercase hex + CR, or `CMD args` + CR with no
 //!   CRC; ASCII replies always carry the CRC; binary replies (`BX`) carry a header CRC and a body
 //!   CRC, little-endian.
-//! - Quaternions are scalar first (q0, qx, qy, qz) on this wire already (§3.6); positions mm.
+//! - Quaternions are scalar first (q0, qx, qy, qz) on this wire already; positions mm.
+//!
+//! Sources: NDI's Polaris / Combined API guides as implemented by NDI's host library
+//! `PlusToolkit/ndicapi` (`ndicapi.h`, `ndicapi.cxx`: framing, CRC, error codes, reply options,
+//! BX and TX layouts, status bits), `scikit-surgerynditracker` (`nditracker.py`: the session
+//! sequence, Vega's TCP port 8765) and `jhu-saw/sawNDITracker` (`mtsNDISerial.cpp`: the
+//! space form without CRC). See `docs/devices/ndi-polaris.md`.
 
 mod bx;
 mod command;
@@ -26,7 +32,7 @@ pub use status::{
 };
 pub use tx::{decode_tx, encode_tx};
 
-/// CRC-16/ARC, NDI's CRC (§3.2): poly 0x8005 reflected, init 0, no final XOR.
+/// CRC-16/ARC, NDI's CRC: poly 0x8005 reflected, init 0, no final XOR.
 pub const CRC16: crc::Crc<u16> = crc::Crc::<u16>::new(&crc::CRC_16_ARC);
 
 /// CRC-16/ARC of `bytes`.
@@ -61,7 +67,7 @@ pub enum NdiError {
 }
 
 impl NdiError {
-    /// The `ERRORxx` a device answers to a command that failed to decode like this (§3.3).
+    /// The `ERRORxx` a device answers to a command that failed to decode like this.
     pub fn device_error(&self) -> ErrorCode {
         match self {
             NdiError::BadCrc { .. } => ErrorCode::INVALID_CRC,

@@ -1,4 +1,5 @@
-//! ASCII replies and reply framing (`protocols.md` §3.2, §3.3, §3.4).
+//! ASCII replies and reply framing: `OKAY`, `ERRORxx`, `RESET`, `WARNING`, PHSR and PHRQ
+//! replies, each with its CRC.
 
 use super::command::{Command, CommandKind};
 use super::status::TrackingReply;
@@ -7,7 +8,7 @@ use super::{Cursor, NdiError, crc16, parse_hex, push_hex};
 /// Longest ASCII reply accepted before its CR.
 pub const MAX_REPLY: usize = 8192;
 
-/// An `ERRORxx` code (§3.3).
+/// An `ERRORxx` code.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct ErrorCode(pub u8);
 
@@ -43,7 +44,8 @@ impl ErrorCode {
     pub const NOT_ENABLED_HANDLE: ErrorCode = ErrorCode(0x0F);
     pub const SYSTEM_NOT_INITIALIZED: ErrorCode = ErrorCode(0x10);
 
-    /// The meaning from §3.3's table (numbering from ndicapi's defines, [U] in §3.3).
+    /// The meaning, numbered by ndicapi's `NDI_*` error defines (ndicapi's own text table is
+    /// off by one; NDI's API guide was not at hand to confirm every code).
     pub fn meaning(self) -> &'static str {
         MEANINGS
             .iter()
@@ -52,7 +54,7 @@ impl ErrorCode {
     }
 }
 
-/// One entry of a PHSR reply: handle and its 3-hex status (§3.4).
+/// One entry of a PHSR reply: handle and its 3-hex status.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub struct HandleInfo {
     pub handle: u8,
@@ -63,7 +65,7 @@ pub struct HandleInfo {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Reply {
     Okay,
-    /// After a serial break (§3.1).
+    /// After a serial break.
     Reset,
     /// `WARNING` with its optional 2-hex code.
     Warning(Option<u8>),
@@ -78,7 +80,8 @@ pub enum Reply {
 }
 
 /// Length of the first complete reply in `buf`: a binary reply (`C4 A5`) is its header's
-/// length + 8 (§3.7), an ASCII one runs through its CR. `None` means more bytes are needed.
+/// length + 8 (as ndicapi sizes it), an ASCII one runs through its CR. `None` means more bytes
+/// are needed.
 pub fn reply_len(buf: &[u8]) -> Result<Option<usize>, NdiError> {
     match buf {
         [0xC4] => Ok(None),
@@ -119,7 +122,7 @@ pub fn decode_reply(sent: &Command, bytes: &[u8]) -> Result<Reply, NdiError> {
     }
 }
 
-/// The reply text before its CRC, after checking the CRC (§3.2).
+/// The reply text before its CRC, after checking the CRC.
 pub(crate) fn ascii_payload(bytes: &[u8]) -> Result<&[u8], NdiError> {
     let body = bytes.strip_suffix(b"\r").ok_or(NdiError::Truncated)?;
     if body.contains(&b'\r') {

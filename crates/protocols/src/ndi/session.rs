@@ -1,6 +1,6 @@
-//! The Combined API session of `protocols.md` §3.4 as a state machine, shared by the host
-//! driver (to sequence) and the device simulator (to answer an out-of-order command with the
-//! device's error):
+//! The Combined API session (reset, `INIT`, `COMM`, tool ports, `TSTART`, tracking) as a state
+//! machine, shared by the host driver (to sequence) and the device simulator (to answer an
+//! out-of-order command with the device's error):
 //!
 //! ```text
 //! (break) -> RESET          Reset   : INIT, COMM, VER, APIREV; others ERROR10
@@ -38,7 +38,7 @@ pub struct HandleState {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Transition {
     None,
-    /// COMM was accepted: switch the serial line now, after the OKAY (§3.1).
+    /// COMM was accepted: switch the serial line now, after the OKAY.
     SwitchComm(CommSettings),
     /// PHRQ allocated this handle.
     Allocated(u8),
@@ -209,7 +209,7 @@ impl Session {
     }
 
     /// Device side: the PHSR reply for `filter` from the handle table. Status bits as the port
-    /// status (§3.6): 0x001 occupied, 0x010 initialized, 0x020 enabled.
+    /// status: 0x001 occupied, 0x010 initialized, 0x020 enabled.
     pub fn phsr(&self, filter: PhsrFilter) -> Vec<HandleInfo> {
         let keep = |s: &HandleState| match filter {
             PhsrFilter::All => true,

@@ -1,8 +1,9 @@
-//! Tool reports and status bits of BX/TX replies (`protocols.md` §3.6).
+//! Tool reports and status bits of BX/TX replies (ndicapi's `NDI_HANDLE_*`, port-status and
+//! system-status defines).
 
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
 
-/// Port status (u32 in BX, 8 hex in TX), §3.6.
+/// Port status (u32 in BX, 8 hex in TX).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub struct PortStatus(pub u32);
 
@@ -33,7 +34,7 @@ impl PortStatus {
     }
 }
 
-/// System status (u16 at the end of BX, 4 hex at the end of TX), §3.6.
+/// System status (u16 at the end of BX, 4 hex at the end of TX).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub struct SystemStatus(pub u16);
 
@@ -53,7 +54,7 @@ impl SystemStatus {
 }
 
 /// A reported tool pose: quaternion scalar first `[q0, qx, qy, qz]`, translation mm, and the
-/// device's RMS error estimate (units [U] in §3.6).
+/// device's RMS error estimate (ndicapi calls it unitless, NDI documents mm: unconfirmed).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ToolTransform {
     pub q: [f64; 4],
@@ -86,7 +87,7 @@ impl ToolTransform {
     }
 }
 
-/// What a BX/TX reply says about one port handle (§3.6, §3.7, §3.8).
+/// What a BX/TX reply says about one port handle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum HandleRecord {
     /// Status 0x01: a transform, its port status and frame number.

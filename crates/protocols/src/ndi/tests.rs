@@ -1,4 +1,5 @@
-//! Golden vectors of `protocols.md` §3.2, §3.4, §3.7, §3.8; errors; session; property tests.
+//! Golden vectors (CRCs, commands on the wire, a PHSR reply, BX and TX replies); errors;
+//! session; property tests.
 
 use proptest::prelude::*;
 
@@ -18,7 +19,8 @@ fn encoded(cmd: &Command, framing: Framing) -> String {
     String::from_utf8(out).unwrap()
 }
 
-/// §3.2 CRC table, every row.
+/// CRC-16/ARC of public commands and replies (ndicapi, MITK, NDI logs) and of the catalogue
+/// check string `123456789`.
 #[test]
 fn s3_2_crc16_table() {
     let table = [
@@ -51,7 +53,8 @@ fn s3_2_crc16_table() {
     }
 }
 
-/// §3.2/§3.4: the commands as they go on the wire (ndicapy sent `BX:080100EC`, `TX:0001031A`).
+/// The commands as they go on the wire (ndicapy, ndicapi's Python wrapper, sent `BX:080100EC`
+/// and `TX:0001031A`).
 #[test]
 fn s3_2_command_encodings() {
     let h = 0x0A;
@@ -104,7 +107,7 @@ fn s3_2_command_encodings() {
     assert_eq!(decode_command(b"TSTOP \r").unwrap().0, Command::Tstop);
 }
 
-/// §3.1 baud-code table.
+/// COMM baud codes (ndicapi's `ndiCOMMHelper`).
 #[test]
 fn s3_1_comm_baud_codes() {
     let codes = [
@@ -157,7 +160,8 @@ fn s3_2_general_replies() {
     assert_eq!(out, b"OKAYA896\rERROR016BC2\r");
 }
 
-/// §3.3: meanings by the defines (0x04 is invalid CRC, not the off-by-one label 0x05).
+/// Meanings by ndicapi's defines (0x04 is invalid CRC, not the off-by-one label 0x05 of its
+/// text table).
 #[test]
 fn s3_3_error_meanings() {
     assert_eq!(ErrorCode(0x04).meaning(), "invalid CRC");
@@ -167,7 +171,7 @@ fn s3_3_error_meanings() {
     assert_eq!(ErrorCode(0x7F).meaning(), "unknown error");
 }
 
-/// §3.4: the public Aurora PHSR reply.
+/// A PHSR reply of a real Aurora, from a public log.
 #[test]
 fn s3_4_phsr_reply() {
     let r = decode_reply(&Command::Phsr(PhsrFilter::All), b"030A0010B0010C001C254\r").unwrap();
@@ -214,7 +218,7 @@ fn bx_expected() -> TrackingReply {
     }
 }
 
-/// §3.7: the verified BX:0801 reply, decoded and re-encoded byte for byte.
+/// A BX:0801 reply that ndicapy decodes to these tools, decoded and re-encoded byte for byte.
 #[test]
 fn s3_7_bx_vector() {
     let bytes = hex(BX_VECTOR);
@@ -224,7 +228,7 @@ fn s3_7_bx_vector() {
     let mut out = Vec::new();
     encode_bx(&bx_expected(), &mut out).unwrap();
     assert_eq!(out, bytes);
-    // §3.2: CRC of data followed by its own little-endian CRC is 0 (ndicapi's one-pass check).
+    // CRC of data followed by its own little-endian CRC is 0 (ndicapi's one-pass check).
     assert_eq!(crc16(&bytes[6..]), 0);
     assert_eq!(crc16(&bytes[..6]), 0);
 }
@@ -262,7 +266,7 @@ fn s3_7_bx_errors() {
 
 const TX_VECTOR: &[u8] = b"020A+10000+00000+00000+00000+001000-002050-150075+001200000003100001234\n0BMISSING0000003100001234\n0000B14E\r";
 
-/// §3.8: the verified TX:0001 reply.
+/// A TX:0001 reply that ndicapy decodes to these tools.
 #[test]
 fn s3_8_tx_vector() {
     let r = decode_reply(&Command::Tx(ReplyOptions(1)), TX_VECTOR).unwrap();
@@ -326,7 +330,7 @@ fn s3_8_tx_disabled_unoccupied_and_errors() {
     );
 }
 
-/// §3.6 port status bits, out of volume and partially in volume.
+/// Port status bits, out of volume and partially in volume.
 #[test]
 fn s3_6_port_status_bits() {
     let p = PortStatus(0x31 | 0x40 | 0x80);
@@ -360,7 +364,7 @@ fn command_errors_map_to_device_errors() {
     assert_eq!(reply_len(&[0xC4]), Ok(None));
 }
 
-/// §3.4: the serial sequence with a passive tool, host and device agreeing step by step.
+/// The serial sequence with a passive tool, host and device agreeing step by step.
 #[test]
 fn s3_4_session_sequence() {
     let mut s = Session::new();

@@ -1,4 +1,4 @@
-//! TX ASCII reply (`protocols.md` §3.8): `NN`, then per handle `hh` and either `MISSING` +
+//! TX ASCII reply (ndicapi, sawNDITracker): `NN`, then per handle `hh` and either `MISSING` +
 //! port status + frame, `DISABLED`, `UNOCCUPIED`, or the 51-character transform + port status
 //! (8 hex) + frame (8 hex), each handle ending in LF; then the system status (4 hex), CRC, CR.
 //!
@@ -11,7 +11,7 @@ use super::status::{
 };
 use super::{Cursor, NdiError, push_hex};
 
-/// Widths and divisors of the transform fields (§3.8): q0..qz, tx..tz, rms.
+/// Widths and divisors of the transform fields: q0..qz, tx..tz, rms.
 const FIELDS: [(usize, f64); 8] = [
     (6, 10_000.0),
     (6, 10_000.0),

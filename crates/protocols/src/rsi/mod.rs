@@ -1,13 +1,21 @@
-//! KUKA RSI Ethernet XML (`protocols.md` §1): the robot's `<Rob>` datagram and the PC's `<Sen>`
-//! reply, both directions (the host driver parses `<Rob>` and emits `<Sen>`; the robot
-//! simulator does the reverse).
+//! KUKA RSI Ethernet XML: the robot's `<Rob>` datagram and the PC's `<Sen>` reply, both
+//! directions (the host driver parses `<Rob>` and emits `<Sen>`; the robot simulator does the
+//! reverse).
 //!
 //! - `<Rob>` is parsed order-agnostically, element and attribute names case-insensitively
-//!   (`Type` and `TYPE`, §1.3); unknown elements are skipped and counted.
-//! - `IPOC` is kept as the original text and echoed verbatim (§1.4, §1.5: "never assume a step").
+//!   (KUKA's SDK writes `Type`, the ROS-I simulator `TYPE`); unknown elements are skipped and
+//!   counted.
+//! - `IPOC` is kept as the original text and echoed verbatim: no public source fixes the step by
+//!   which a controller advances it, so none is assumed.
 //! - Units: `X Y Z` mm, `A B C` and `A1..A6` degrees on the wire, radians in our types;
 //!   R = Rz(A)·Ry(B)·Rx(C) via [`otodrill_geometry::euler::kuka_abc_deg_to_rotation`].
 //! - Encoders write into the caller's buffer: no allocation per cycle.
+//!
+//! Sources: KUKA's RSI manuals as quoted by ROS-Industrial `kuka_experimental`
+//! (`kuka_rsi_hw_interface`, `krl/KR_C4/README.md`, `krl/KR_C2/README.md`), the message builder
+//! of KUKA's own external-control SDK (`kroshu/kuka-external-control-sdk`, `message_builder.h`),
+//! and KUKA's RSI 3 example configuration (`RSI_EthernetConfig.xml`); see
+//! `docs/devices/kuka-rsi.md`.
 
 mod rob;
 mod sen;
@@ -21,7 +29,8 @@ use otodrill_geometry::euler::{kuka_abc_deg_to_rotation, rotation_to_kuka_abc_de
 
 use crate::text::InlineStr;
 
-/// Largest datagram the ROS-I driver reads (§1.6: 1024 bytes); a good size for reply buffers.
+/// Largest datagram the ROS-I driver reads (its receive buffer is 1024 bytes); a good size for
+/// reply buffers.
 pub const MAX_DATAGRAM: usize = 1024;
 
 /// Why an RSI datagram could not be decoded or encoded.
@@ -67,7 +76,8 @@ pub enum RsiError {
 }
 
 /// The RSI interpolation counter, kept as the robot sent it so the reply echoes it verbatim
-/// (leading zeros included, §1.4), with its numeric value for late detection.
+/// (leading zeros included, as in KUKA's example reply), with its numeric value for late
+/// detection.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub struct Ipoc {
     text: InlineStr<24>,
@@ -110,7 +120,7 @@ impl Ipoc {
 }
 
 /// A Cartesian pose or offset in KUKA's convention: `xyz_mm`, and A, B, C in radians with
-/// R = Rz(A)·Ry(B)·Rx(C) (degrees on the wire, §1.3).
+/// R = Rz(A)·Ry(B)·Rx(C) (degrees on the wire).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct KukaPose {
     pub xyz_mm: [f64; 3],
@@ -137,7 +147,7 @@ impl KukaPose {
     }
 }
 
-/// One `<Rob>` datagram (§1.3). Optional elements are `None` when the SEND list lacks them.
+/// One `<Rob>` datagram. Optional elements are `None` when the SEND list lacks them.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Rob {
     /// `Type`/`TYPE` attribute of the root (`KUKA`); empty when absent.
@@ -157,7 +167,7 @@ pub struct Rob {
     pub unknown_elements: u16,
 }
 
-/// `#ABSOLUTE` (total offset since RSI_ON) or `#RELATIVE` (increment per cycle), §1.4. The mode
+/// `#ABSOLUTE` (total offset since RSI_ON) or `#RELATIVE` (increment per cycle). The mode
 /// is set in KRL and never appears on the wire; it travels with the correction so no one adds
 /// an absolute offset as if it were an increment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -166,7 +176,7 @@ pub enum CorrectionMode {
     Relative,
 }
 
-/// What the `<Sen>` reply corrects (§1.4).
+/// What the `<Sen>` reply corrects.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum CorrectionValue {
     /// `RKorr X Y Z A B C` (mm; radians here, degrees on the wire).
@@ -181,7 +191,7 @@ pub struct Correction {
     pub value: CorrectionValue,
 }
 
-/// One `<Sen>` reply (§1.4).
+/// One `<Sen>` reply.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Sen {
     /// `Sen Type`, normally the config's `SENTYPE` (`ImFree`).
@@ -194,7 +204,7 @@ pub struct Sen {
 }
 
 /// Element names and number format of the reply; they come from the RSI config's RECEIVE tags
-/// (§1.2) and `Precision`, not from the cycle.
+/// and the ETHERNET object's `Precision`, not from the cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SenFormat {
     /// Cartesian correction element, `RKorr`.

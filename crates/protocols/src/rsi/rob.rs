@@ -1,4 +1,4 @@
-//! `<Rob>`: robot to PC (§1.3).
+//! `<Rob>`: robot to PC.
 
 use std::fmt::Write;
 
@@ -9,8 +9,9 @@ use super::{Ipoc, KukaPose, Rob, RsiError};
 use crate::text::SliceWriter;
 
 /// Parses one `<Rob>` datagram. Elements may come in any order; unknown ones are counted in
-/// [`Rob::unknown_elements`]. `IPOC` is mandatory (§1.2: "IPOC is always sent"); every other
-/// element is optional, but a present one must carry all its attributes as finite numbers.
+/// [`Rob::unknown_elements`]. `IPOC` is mandatory (the controller always sends it, whatever the
+/// SEND list); every other element is optional, but a present one must carry all its
+/// attributes as finite numbers.
 pub fn decode_rob(datagram: &[u8]) -> Result<Rob, RsiError> {
     let mut rob = Rob::default();
     let mut ipoc = None;
@@ -76,8 +77,9 @@ fn delay_count(e: &BytesStart<'_>) -> Result<u64, RsiError> {
     Ok(d as u64)
 }
 
-/// Writes `rob` as one line (the robot's form, §1.3) into `buf` with `decimals` places;
-/// returns the length. Refuses non-finite values. Used by the robot simulator.
+/// Writes `rob` as one line, as a real controller does (no whitespace), into `buf` with
+/// `decimals` places; returns the length. Refuses non-finite values. Used by the robot
+/// simulator.
 pub fn encode_rob(rob: &Rob, decimals: usize, buf: &mut [u8]) -> Result<usize, RsiError> {
     let mut w = SliceWriter::new(buf);
     write_rob(&mut w, rob, decimals).map_err(|_| RsiError::BufferTooSmall)?;

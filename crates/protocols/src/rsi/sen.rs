@@ -1,4 +1,4 @@
-//! `<Sen>`: PC to robot (§1.4).
+//! `<Sen>`: PC to robot.
 
 use std::fmt::Write;
 

@@ -1,17 +1,18 @@
-//! Golden vectors of `protocols.md` §1.3 and §1.4, error cases and property tests.
+//! Golden messages of public RSI peers, error cases and property tests.
 
 use approx::assert_relative_eq;
 use proptest::prelude::*;
 
 use super::*;
 
-/// §1.3, public MATLAB robot mock (`Type=`, one line, no RSol/ASPos).
+/// A public MATLAB robot mock found in GitHub code (`Type=`, one line, no RSol/ASPos).
 const MATLAB_ROB: &str = r#"<Rob Type="KUKA"><RIst X="540.4" Y="0.0" Z="915.0" A="180.0" B="0.0" C="180.0"/><AIPos A1="0.0" A2="-90.0" A3="90.0" A4="0.0" A5="90.0" A6="0.0"/><Delay D="0"/><IPOC>1343092</IPOC></Rob>"#;
-/// §1.3, ROS-I simulator (`TYPE=`, ` />`).
+/// What ROS-I's `kuka_rsi_simulator` emits (`TYPE=`, ` />`).
 const ROSI_ROB: &str = r#"<Rob TYPE="KUKA"><RIst X="0.0" Y="0.0" Z="0.0" A="0.0" B="0.0" C="0.0" /><RSol X="0.0" Y="0.0" Z="0.0" A="0.0" B="0.0" C="0.0" /><AIPos A1="0.0" A2="-90.0" A3="90.0" A4="0.0" A5="90.0" A6="0.0" /><ASPos A1="0.0" A2="-90.0" A3="90.0" A4="0.0" A5="90.0" A6="0.0" /><Delay D="0" /><IPOC>0</IPOC></Rob>"#;
-/// §1.4, KUKA's RSI 3 example reply (EStr, AKorr, Tech, DiO, zero-padded IPOC).
+/// KUKA's RSI 3 example reply, from KUKA's sample server (EStr, AKorr, Tech, DiO, zero-padded
+/// IPOC).
 const KUKA_EXAMPLE_SEN: &str = r#"<Sen Type="ImFree"><EStr>KRCnexxt - RSI Object ST_ETHERNET</EStr><AKorr A1="0.0000" A2="0.0000" A3="0.0000" A4="0.0000" A5="0.0000" A6="0.0000" /><Tech T21="1.09" T210="10.00"/><DiO>125</DiO><IPOC>0000000000</IPOC></Sen>"#;
-/// §1.4, the ROS-I reply form.
+/// The reply form of ROS-I's `kuka_rsi_hw_interface` (`rsi_command.h`).
 const ROSI_SEN: &str = r#"<Sen Type="ImFree"><AK A1="0.000000" A2="0.000000" A3="0.000000" A4="0.000000" A5="0.000000" A6="0.000000" /><IPOC>4711</IPOC></Sen>"#;
 
 const D90: f64 = std::f64::consts::FRAC_PI_2;

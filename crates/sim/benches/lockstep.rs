@@ -6,8 +6,9 @@
 use divan::Bencher;
 use otodrill_devices::{RobotCommand, TimeUs};
 use otodrill_formats::system::SystemConfig;
-use otodrill_runtime::link::{Direct, Link, WireFaults};
-use otodrill_runtime::lockstep::Loopback;
+use otodrill_runtime::link::Link;
+use otodrill_sim::link::Direct;
+use otodrill_sim::lockstep::Loopback;
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 
@@ -26,7 +27,7 @@ fn world(system: &str) -> (SystemConfig, SharedWorld) {
 /// One cycle: exchange, then hold.
 fn cycle(link: &mut dyn Link, t: &mut TimeUs, cycle_us: i64) {
     *t = TimeUs(t.0 + cycle_us);
-    divan::black_box(link.exchange(*t, WireFaults::default()));
+    divan::black_box(link.exchange(*t));
     link.send(*t, &RobotCommand::Hold, false);
 }
 

@@ -378,7 +378,7 @@ fn nan_in_bx(reply: &mut [u8]) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ndi::script::ScriptedTracker;
+    use crate::script::ScriptedTracker;
     use otodrill_protocols::ndi::{Framing, decode_reply, encode_command};
 
     fn device() -> NdiDevice {

@@ -8,11 +8,11 @@ use std::time::{Duration, Instant};
 use nalgebra::Vector3;
 use otodrill_devices::{MarkerId, Robot, RobotCommand, TimeUs, Tracker, TrackerFrame};
 use otodrill_drivers::dtrack::DtrackTracker;
-use otodrill_drivers::dtrack::sim::{DtrackSim, DtrackSimConfig};
-use otodrill_drivers::rsi::sim::{RsiSim, RsiSimConfig};
 use otodrill_drivers::rsi::{RsiConfig, RsiServer};
 use otodrill_formats::system::SystemConfig;
 use otodrill_protocols::rsi::CorrectionMode;
+use otodrill_sim::dtrack::{DtrackSim, DtrackSimConfig};
+use otodrill_sim::rsi::{RsiSim, RsiSimConfig};
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 

@@ -8,12 +8,12 @@ use otodrill_devices::{RobotCommand, TimeUs};
 use otodrill_formats::mcap;
 use otodrill_runtime::cycle::{ControlLoop, Outputs};
 use otodrill_runtime::hmi::{HmiInput, Operator};
-use otodrill_runtime::link::{Direct, WireFaults};
 use otodrill_runtime::procedure::State;
 use otodrill_runtime::record::{
     GainOverrides, INPUTS_TOPIC, OUTPUTS_TOPIC, RecordError, Recorder, START_TOPIC, replay,
 };
 use otodrill_runtime::virtual_time::{run, steady_operator};
+use otodrill_sim::link::Direct;
 use otodrill_world::seam::SharedWorld;
 
 mod common;
@@ -41,8 +41,8 @@ fn record(
     let common::Ready {
         world,
         setup,
-        line,
         config,
+        ..
     } = common::ready("hannover", 3);
     let procedure = common::prepared();
     let mut recorder = Recorder::create(path, &config, &setup, &procedure)?;
@@ -54,10 +54,9 @@ fn record(
         &mut link,
         &mut lp,
         &mut Hmi(hmi),
-        line,
         until,
         Some(&mut recorder),
-        |_, _| WireFaults::default(),
+        &mut (),
     );
     if let Some(e) = s.record_error {
         return Err(RecordError::NotExact { what: e });

@@ -11,8 +11,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use otodrill_drivers::melfa::sim::{EndReason, MelfaSim, MelfaSimConfig, MelfaSimState};
-use otodrill_drivers::rsi::PoseIntegrator;
+use otodrill_sim::melfa::{EndReason, MelfaSim, MelfaSimConfig, MelfaSimState};
+use otodrill_sim::pose::PoseIntegrator;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")

@@ -20,9 +20,9 @@ use otodrill_protocols::mxt::{
     encode,
 };
 
-use crate::rsi::motion::{apply_increment, clamp_increment, increment_between, split6};
 use crate::seam::RobotTruth;
-use crate::udp::recv_datagram;
+use otodrill_drivers::rsi::motion::{apply_increment, clamp_increment, increment_between, split6};
+use otodrill_drivers::udp::recv_datagram;
 
 /// Settings of the simulated controller.
 #[derive(Debug, Clone, PartialEq)]

@@ -8,7 +8,7 @@ use std::time::Instant;
 use otodrill_devices::{RobotState, Sample, TimeUs, TrackerFrame};
 use otodrill_runtime::cycle::{ControlLoop, Inputs};
 use otodrill_runtime::hmi::HmiInput;
-use otodrill_runtime::link::robot_sample;
+use otodrill_sim::link::robot_sample;
 
 #[path = "../tests/common/mod.rs"]
 mod common;

@@ -1,5 +1,4 @@
-//! The second way to run the loop (issue 5, item 8): every device behind its real protocol on
-//! loopback, in lockstep. The system's robot simulator (KUKA RSI or MELFA MXT) and tracker
+//! Every device behind its real protocol on loopback, in lockstep. The system's robot simulator (KUKA RSI or MELFA MXT) and tracker
 //! simulator (ART DTrack or NDI Combined API over TCP) run on one [`SharedWorld`]; the
 //! workstation's own drivers talk to them through sockets; one thread steps both sides in
 //! virtual time, as fast as the machine allows. Each exchange waits (bounded) until what a
@@ -14,19 +13,22 @@ use std::time::{Duration, Instant};
 use otodrill_devices::{
     DeviceError, MarkerId, Robot, RobotCommand, RobotState, Sample, TimeUs, Tracker, TrackerFrame,
 };
-use otodrill_drivers::dtrack::sim::{DtrackSim, DtrackSimConfig};
 use otodrill_drivers::dtrack::{DtrackConfig, DtrackTracker};
-use otodrill_drivers::melfa::sim::{MelfaSim, MelfaSimConfig};
 use otodrill_drivers::melfa::{MelfaConfig, MelfaDriver};
-use otodrill_drivers::ndi::{NdiConfig, NdiDevice, NdiDeviceConfig, NdiSim, NdiTracker};
-use otodrill_drivers::rsi::sim::{RsiSim, RsiSimConfig};
+use otodrill_drivers::ndi::{NdiConfig, NdiTracker};
 use otodrill_drivers::rsi::{RsiConfig, RsiServer};
 use otodrill_drivers::url::DeviceUrl;
 use otodrill_formats::system::{CorrectionMode, RobotKind, SystemConfig, TrackerKind};
 use otodrill_protocols::rsi::CorrectionMode as RsiMode;
 use otodrill_world::seam::SharedWorld;
 
-use crate::link::{GARBAGE_ROB, Link, NAN_DTRACK_FRAME, SPINDLE_RPM, Tap, WireFaults};
+use otodrill_runtime::link::{Link, Tap};
+
+use crate::dtrack::{DtrackSim, DtrackSimConfig};
+use crate::link::{FaultSwitch, GARBAGE_ROB, NAN_DTRACK_FRAME, SPINDLE_RPM, SimLink, WireFaults};
+use crate::melfa::{MelfaSim, MelfaSimConfig};
+use crate::ndi::{NdiDevice, NdiDeviceConfig, NdiSim};
+use crate::rsi::{RsiSim, RsiSimConfig};
 
 /// How long an exchange waits for a datagram a simulator has sent (loopback delivers at once;
 /// this only absorbs a loaded machine).
@@ -73,6 +75,7 @@ enum TrackerPair {
 /// The system's devices on loopback, stepped in lockstep with the loop.
 pub struct Loopback {
     world: SharedWorld,
+    faults: FaultSwitch,
     robot: RobotPair,
     tracker: TrackerPair,
     link_cycle_us: i64,
@@ -103,6 +106,7 @@ impl Loopback {
         let now = world.lock().now();
         let mut link = Self {
             world,
+            faults: FaultSwitch::default(),
             robot,
             tracker,
             link_cycle_us,
@@ -225,12 +229,27 @@ impl Loopback {
     }
 }
 
-impl Link for Loopback {
-    fn world(&self) -> Option<&SharedWorld> {
-        Some(&self.world)
+impl SimLink for Loopback {
+    fn world(&self) -> &SharedWorld {
+        &self.world
     }
 
-    fn exchange(&mut self, t: TimeUs, faults: WireFaults) -> Tap {
+    fn faults(&self) -> &FaultSwitch {
+        &self.faults
+    }
+
+    fn as_link(&mut self) -> &mut dyn Link {
+        self
+    }
+}
+
+impl Link for Loopback {
+    fn loop_start(&self) -> TimeUs {
+        self.world.lock().now()
+    }
+
+    fn exchange(&mut self, t: TimeUs) -> Tap {
+        let faults = self.faults.get();
         self.wait_for(t);
         while self.next_tick <= t {
             let tick = self.next_tick;

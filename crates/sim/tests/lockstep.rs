@@ -5,8 +5,8 @@
 use nalgebra::Vector3;
 use otodrill_devices::{RobotCommand, TimeUs};
 use otodrill_formats::system::SystemConfig;
-use otodrill_runtime::link::{Link, WireFaults};
-use otodrill_runtime::lockstep::Loopback;
+use otodrill_runtime::link::Link;
+use otodrill_sim::lockstep::Loopback;
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 
@@ -34,7 +34,7 @@ fn moved_and_turned(
     let mut frames = 0;
     for k in 0..n + 25 {
         t = TimeUs(t.0 + cycle_us);
-        let tap = link.exchange(t, WireFaults::default());
+        let tap = link.exchange(t);
         let reported = tap
             .robot
             .as_ref()
@@ -109,7 +109,7 @@ fn a_paced_link_takes_the_cycles_real_time() {
     let start = std::time::Instant::now();
     for _ in 0..25 {
         t = TimeUs(t.0 + cycle_us);
-        assert!(link.exchange(t, WireFaults::default()).robot.is_some());
+        assert!(link.exchange(t).robot.is_some());
         link.send(t, &RobotCommand::Hold, false);
     }
     let wall = start.elapsed().as_secs_f64();

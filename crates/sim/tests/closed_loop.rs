@@ -4,9 +4,10 @@
 use nalgebra::Point2;
 use otodrill_devices::TimeUs;
 use otodrill_runtime::cycle::ControlLoop;
-use otodrill_runtime::link::{Direct, WireFaults};
 use otodrill_runtime::procedure::State;
 use otodrill_runtime::virtual_time::{run, steady_operator};
+use otodrill_sim::link::Direct;
+use otodrill_sim::truth::Truth;
 use otodrill_world::cmm::measure_hole;
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
@@ -20,6 +21,7 @@ fn drill_one(
     seed: u64,
 ) -> (
     otodrill_runtime::virtual_time::RunSummary,
+    Truth,
     World,
     (nalgebra::Point3<f64>, nalgebra::Point3<f64>),
 ) {
@@ -33,33 +35,33 @@ fn drill_one(
     let mut operator = steady_operator(TimeUs(0), 1.0);
     let until = TimeUs(world.now().0 + 200_000_000);
     let shared = SharedWorld::new(world);
+    let mut truth = Truth::new(shared.clone(), line);
     let summary = run(
         &mut Direct::new(shared.clone()),
         &mut lp,
         &mut operator,
-        line,
         until,
         None,
-        |_, _| WireFaults::default(),
+        &mut truth,
     );
-    (summary, shared.lock().clone(), line)
+    (summary, truth, shared.lock().clone(), line)
 }
 
 #[test]
 fn the_loop_drills_along_the_planned_line() {
     for system in ["hannover", "vanderbilt"] {
-        let (s, world, (entry, target)) = drill_one(system, 3);
+        let (s, truth, world, (entry, target)) = drill_one(system, 3);
         assert_eq!(s.final_state, State::Done, "{system}: {s:?}");
         assert_eq!(s.stopped_by, None);
         assert!(
-            s.max_lateral_deviation_mm < 0.5,
+            truth.max_lateral_deviation_mm < 0.5,
             "{system}: true lateral deviation {} mm",
-            s.max_lateral_deviation_mm
+            truth.max_lateral_deviation_mm
         );
         assert!(
-            s.max_depth_beyond_target_mm < 0.5,
+            truth.max_depth_beyond_target_mm < 0.5,
             "{system}: {} mm beyond the target",
-            s.max_depth_beyond_target_mm
+            truth.max_depth_beyond_target_mm
         );
         // The CMM sees a hole near the plan at the top and at the bottom face.
         let m = world.phantom().unwrap();

@@ -10,7 +10,8 @@ use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
 use otodrill_runtime::cycle::{LoopConfig, Setup};
 use otodrill_runtime::procedure::{Event, Procedure, QualityGates};
-use otodrill_runtime::virtual_time::{loop_config, measure_fusion_noise};
+use otodrill_runtime::virtual_time::loop_config;
+use otodrill_sim::link::measure_fusion_noise;
 use otodrill_world::phantom::lateral_block;
 use otodrill_world::world::World;
 

@@ -22,9 +22,11 @@ use otodrill_protocols::rsi::{
     SenFormat, decode_sen, encode_rob,
 };
 
-use super::motion::{apply_increment, clamp_increment, increment_between, increment6};
 use crate::seam::RobotTruth;
-use crate::udp::recv_datagram;
+use otodrill_drivers::rsi::motion::{
+    apply_increment, clamp_increment, increment_between, increment6,
+};
+use otodrill_drivers::udp::recv_datagram;
 
 /// How the RSI `Timeout` limit counts late replies (protocols.md §6 item 1: unknown on RSI 3.x+).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

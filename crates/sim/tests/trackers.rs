@@ -6,11 +6,12 @@ use std::net::UdpSocket;
 use std::time::{Duration, Instant};
 
 use otodrill_devices::{DeviceError, MarkerId, Status, TimeUs, Tracker, TrackerFrame};
-use otodrill_drivers::dtrack::sim::{DtrackSim, DtrackSimConfig};
 use otodrill_drivers::dtrack::{DtrackConfig, DtrackTracker};
-use otodrill_drivers::ndi::script::ScriptedTracker;
-use otodrill_drivers::ndi::{FaultKind, NdiConfig, NdiDevice, NdiDeviceConfig, NdiSim, NdiTracker};
+use otodrill_drivers::ndi::{FaultKind, NdiConfig, NdiTracker};
 use otodrill_drivers::url::DeviceUrl;
+use otodrill_sim::dtrack::{DtrackSim, DtrackSimConfig};
+use otodrill_sim::ndi::{NdiDevice, NdiDeviceConfig, NdiSim};
+use otodrill_sim::script::ScriptedTracker;
 
 const DEADLINE: Duration = Duration::from_secs(20);
 

@@ -12,15 +12,16 @@ use std::time::{Duration, Instant};
 use approx::assert_relative_eq;
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use otodrill_devices::{DeviceError, Robot, RobotCommand, RobotState, Sample, TimeUs};
-use otodrill_drivers::melfa::sim::{EndReason, MelfaSim, MelfaSimConfig, MelfaSimState};
 use otodrill_drivers::melfa::{MelfaConfig, MelfaDriver, MelfaDriverError};
 use otodrill_drivers::rsi::motion::increment_between;
-use otodrill_drivers::rsi::sim::{LateCounting, RsiSim, RsiSimConfig, SimState, StopReason};
-use otodrill_drivers::rsi::{PoseIntegrator, RsiConfig, RsiDriverError, RsiServer};
+use otodrill_drivers::rsi::{RsiConfig, RsiDriverError, RsiServer};
 use otodrill_protocols::mxt::{
     self, Command, DataType, MelfaPose, MxtError, Packet, Slot, SlotData,
 };
 use otodrill_protocols::rsi::{CorrectionMode, RsiError};
+use otodrill_sim::melfa::{EndReason, MelfaSim, MelfaSimConfig, MelfaSimState};
+use otodrill_sim::pose::PoseIntegrator;
+use otodrill_sim::rsi::{LateCounting, RsiSim, RsiSimConfig, SimState, StopReason};
 
 const MODES: [CorrectionMode; 2] = [CorrectionMode::Relative, CorrectionMode::Absolute];
 const RSI_CYCLE: i64 = 12_000;

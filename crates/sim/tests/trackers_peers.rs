@@ -4,13 +4,14 @@
 //! Skips with a message unless the peer is installed; with `OTODRILL_REQUIRE_PEERS=1` (CI) a
 //! missing peer fails. The Python is `OTODRILL_PEER_PYTHON`, or `python3`.
 
+#[path = "../../drivers/tests/peers/mod.rs"]
 mod peers;
 
 use std::process::Command;
 
 use otodrill_devices::MarkerId;
-use otodrill_drivers::ndi::script::ScriptedTracker;
-use otodrill_drivers::ndi::{NdiDevice, NdiDeviceConfig, NdiSim};
+use otodrill_sim::ndi::{NdiDevice, NdiDeviceConfig, NdiSim};
+use otodrill_sim::script::ScriptedTracker;
 
 #[test]
 fn ndicapy_runs_a_session_against_our_simulator() {

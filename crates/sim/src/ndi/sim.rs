@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 use otodrill_devices::TimeUs;
 
 use super::device::NdiDevice;
-use super::link::Pty;
+use otodrill_drivers::ndi::link::{self, Pty};
 
 enum Transport {
     Tcp {
@@ -118,7 +118,7 @@ impl NdiSim {
                     }
                 }
                 let gone = match client.as_mut() {
-                    Some(s) => super::link::read_nonblocking(s, &mut self.inbuf).is_err(),
+                    Some(s) => link::read_nonblocking(s, &mut self.inbuf).is_err(),
                     None => false,
                 };
                 if gone {

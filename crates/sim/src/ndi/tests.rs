@@ -16,7 +16,8 @@ use otodrill_protocols::ndi::{
 };
 
 use super::*;
-use crate::ndi::script::ScriptedTracker;
+use crate::script::ScriptedTracker;
+use otodrill_drivers::ndi::*;
 
 #[derive(Default)]
 struct LineState {
