@@ -1,6 +1,6 @@
 //! Benchmarks of the foundation's algorithms: `cargo bench -p otodrill-algorithms`.
 //!
-//! Goals (issue 2): registration of 100 points and a 1000-pose pivot calibration well under a
+//! Goals: registration of 100 points and a 1000-pose pivot calibration well under a
 //! millisecond each.
 
 use divan::{Bencher, black_box};

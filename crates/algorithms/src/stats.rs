@@ -4,9 +4,10 @@
 //!
 //! The paper's "99.9% confidence region, major axis" is the two-sided 1-D normal quantile
 //! (3.29 at 99.9%) times the major-axis standard deviation, and "mean + confidence region" adds
-//! the length of the mean vector (ARCHITECTURE.md, section 4). A 2-D normal puts probability p
-//! inside the ellipse of Mahalanobis radius sqrt(chi2(2, p)) = sqrt(-2 ln(1 - p)) (3.717 at
-//! 99.9%); its major semi-axis is reported beside the paper's radius.
+//! the length of the mean vector (this reproduces Table 1's last two columns). A 2-D normal
+//! puts probability p inside the ellipse of Mahalanobis radius sqrt(chi2(2, p)) =
+//! sqrt(-2 ln(1 - p)) (3.717 at 99.9%); its major semi-axis is reported beside the paper's
+//! radius.
 
 use nalgebra::{Matrix2, SymmetricEigen, Vector2};
 use statrs::distribution::{ContinuousCDF, Normal};

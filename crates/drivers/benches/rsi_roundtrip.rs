@@ -1,12 +1,12 @@
-//! RSI round trip on loopback (issue 3, "Performance"): from a `<Rob>` datagram's arrival at the
-//! server to its `<Sen>` reply leaving, over at least 100 000 unpaced cycles, median and p99.9.
+//! RSI round trip on loopback: from a `<Rob>` datagram's arrival at the server to its `<Sen>`
+//! reply leaving, over at least 100 000 unpaced cycles, median and p99.9.
 //!
 //! The server runs on its own thread as a real-time loop would: `wait_readable`, then `poll`
 //! (read, decode, encode, `send_to`) and `servo`. "Server" time is measured from the moment
 //! `wait_readable` returns (the datagram is in the socket) to `poll` returning (the reply has
 //! been handed to the kernel). "Round trip" is the robot side's send-to-reply time, which adds
 //! both loopback traversals and the thread wake-ups. Set `RSI_BENCH_BUSY=1` to keep one more
-//! thread spinning (the issue's "other core busy"); `RSI_BENCH_CYCLES` overrides the count.
+//! thread spinning (the other core busy); `RSI_BENCH_CYCLES` overrides the count.
 //! Nothing is gated on the numbers: this machine's kernel is not real-time.
 
 use std::net::UdpSocket;

@@ -18,10 +18,10 @@ use otodrill_world::phantom::absolute_block_from;
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 
-use crate::lateral::{
-    ExperimentError, Preparation, Prepared, RunOptions, drill_channel, open_link, prepare, station,
-};
-use crate::prediction::{Measured, TargetPrediction, predict_targets};
+use otodrill_session::prediction::{TargetPrediction, predict_targets};
+
+use crate::lateral::{ExperimentError, Preparation, RunOptions, open_link};
+use crate::setup::{drill_channel, prepare};
 
 /// One trajectory's errors (sec. 6.4).
 #[derive(Debug, Clone, PartialEq)]
@@ -84,18 +84,12 @@ pub fn run_absolute(
     if found.len() < 3 {
         return Err(AbsoluteError::Spheres(found.len()));
     }
-    // The operator identifies each sphere in the image (here: the nearest to where it lies).
-    let img: Vec<Point3<f64>> = block
-        .spheres
+    // The spheres in the order the localisation found them: the session tells them apart by
+    // their geometry when they are touched.
+    let img: Vec<Point3<f64>> = found
         .iter()
-        .map(|s| {
-            let at = pre_pose * s;
-            found
-                .iter()
-                .map(|f| f.position_lps_mm)
-                .min_by(|a, b| (a - at).norm().total_cmp(&(b - at).norm()))
-                .unwrap_or(at)
-        })
+        .take(block.spheres.len())
+        .map(|f| f.position_lps_mm)
         .collect();
     // Six trajectories planned in image space (our reconstruction of the plan of sec. 6.3).
     let plan: Vec<Trajectory> = block
@@ -109,35 +103,15 @@ pub fn run_absolute(
         .collect();
     let targets: Vec<Point3<f64>> = plan.iter().map(|t| t.target_lps_mm).collect();
     let mut link = open_link(cfg, &shared, opts.wire)?;
-    let Prepared {
-        prep,
-        setup0,
-        config,
-        ..
-    } = prepare(
-        &mut station(link.as_mut(), cfg),
-        cfg,
-        opts,
-        (&img, &pre_pose),
-        &block.spheres,
-        &targets,
-    )?;
+    let p = prepare(link.as_mut(), cfg, opts, (&img, &pre_pose), &targets, seed)?;
     let lines: Vec<_> = plan
         .iter()
         .map(|t| (t.entry_lps_mm, t.target_lps_mm))
         .collect();
-    let measured = Measured::new(&prep, cfg.tracker.kind, &config.fusion);
-    let predicted = predict_targets(&measured, &img, &lines).map_err(ExperimentError::from)?;
+    let predicted = predict_targets(&p.measured(), &img, &lines).map_err(ExperimentError::from)?;
     let mut failed = Vec::new();
     for (t, _) in plan.iter().zip(&block.channels) {
-        let s = drill_channel(
-            link.as_mut(),
-            &config,
-            &setup0,
-            &prep,
-            t.entry_lps_mm,
-            t.target_lps_mm,
-        )?;
+        let s = drill_channel(link.as_mut(), cfg, &p, t.entry_lps_mm, t.target_lps_mm)?;
         if s.final_state != State::Done {
             failed.push((
                 t.label.clone(),
@@ -177,7 +151,7 @@ pub fn run_absolute(
     let te: Vec<f64> = trajectories.iter().map(|t| t.target_error_mm).collect();
     let ae: Vec<f64> = trajectories.iter().map(|t| t.axis_error_mm).collect();
     Ok(AbsoluteResult {
-        preparation: prep,
+        preparation: p.prep,
         target_error_mm: mean_sd(&te),
         axis_error_mm: mean_sd(&ae),
         trajectories,

@@ -1,4 +1,4 @@
-//! The error budget (issue 6, item 4): the lateral experiment rerun with one error source
+//! The error budget: the lateral experiment rerun with one error source
 //! switched off at a time, so each source's part of the final error shows. A source is off
 //! when the simulation makes it (nearly) perfect: the tracker without noise or bias, the robot
 //! without kinematic errors or play, the drill and base calibration replaced by the truth,

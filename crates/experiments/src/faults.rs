@@ -22,9 +22,8 @@ use otodrill_world::phantom::lateral_block_from;
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::world::World;
 
-use crate::lateral::{
-    ExperimentError, Pipeline, Prepared, RunOptions, Wire, drill_setup, open_link, prepare, station,
-};
+use crate::lateral::{ExperimentError, Pipeline, RunOptions, Wire, open_link};
+use crate::setup::{channel_loop, prepare};
 
 /// What `otodrill sim run` prints.
 #[derive(Debug, Clone, PartialEq)]
@@ -61,23 +60,15 @@ pub fn run_with_faults(
         wire,
         ..RunOptions::new(Pipeline::IMPROVED)
     };
-    let Prepared {
-        prep,
-        setup0,
-        config,
-        ..
-    } = prepare(
-        &mut station(link.as_mut(), cfg),
+    let p = prepare(
+        link.as_mut(),
         cfg,
         &opts,
         (&img, &Isometry3::identity()),
-        &block.spheres,
         &[target],
+        seed,
     )?;
-    let world = shared.lock();
-    let (mut lp, script_start) = drill_setup(&world, &config, &setup0, &prep, entry, target)?;
-    let start = world.now();
-    drop(world);
+    let (mut lp, start) = channel_loop(link.as_mut(), cfg, &p, entry, target)?;
     let mut recorder = record
         .map(|path| Recorder::create(path, lp.config(), lp.setup(), lp.procedure()))
         .transpose()
@@ -85,7 +76,7 @@ pub fn run_with_faults(
     let mut schedule = Schedule::new(shared.clone(), link.faults().clone(), start, faults);
     let fault_at = schedule.first();
     let mut truth = Truth::new(shared.clone(), (entry, target));
-    let mut operator = steady_operator(script_start, 1.0);
+    let mut operator = steady_operator(start, 1.0);
     let until = TimeUs(start.0 + 300_000_000);
     let s = run(
         link.as_link(),
@@ -102,7 +93,7 @@ pub fn run_with_faults(
         .map(Recorder::finish)
         .transpose()
         .map_err(|e| ExperimentError::Record(e.to_string()))?;
-    let cycle_s = config.cycle_us as f64 * 1e-6;
+    let cycle_s = p.config.cycle_us as f64 * 1e-6;
     // The first cycle at or after the fault in which the workstation held evidence of it.
     let evidence_time = fault_at.and_then(|f| s.evidence.iter().copied().find(|e| *e >= f));
     let stop_time_s = s.stop_time.map(|t| t.since(start) as f64 * 1e-6);

@@ -40,7 +40,7 @@ use otodrill_report::{Figure, Line, PlotError, TimeSeriesPlot};
 use otodrill_sim::link::measure_fusion_noise;
 use otodrill_world::world::World;
 
-use crate::procedures::Bodies;
+use otodrill_session::roles::Roles;
 
 /// The static recording from which R is measured, µs.
 pub const STATIC_US: i64 = 2_500_000;
@@ -171,6 +171,8 @@ pub enum FusionFigureError {
     World(#[from] otodrill_world::world::WorldError),
     #[error("the static recording gave no optical samples to measure the noise from")]
     Noise,
+    #[error("{0}")]
+    Roles(String),
     #[error("the tracker saw the robot base or the drill too rarely to score the filters")]
     TooFewSamples,
     #[error("cannot write {path}: {source}")]
@@ -278,7 +280,7 @@ const COLOURS: [[u8; 3]; 4] = [[150, 150, 150], [230, 140, 0], [30, 90, 220], [0
 /// The simulated world and the tracker's names of its bodies.
 struct Rig {
     world: World,
-    bodies: Bodies,
+    bodies: Roles,
 }
 
 /// One filter step's values of the plotted coordinate, mm.
@@ -293,7 +295,7 @@ impl Rig {
     fn new(cfg: &SystemConfig, seed: u64) -> Result<Self, FusionFigureError> {
         Ok(Self {
             world: World::from_system(cfg, seed)?,
-            bodies: Bodies::default(),
+            bodies: Roles::of(cfg).map_err(|e| FusionFigureError::Roles(e.to_string()))?,
         })
     }
 
@@ -304,8 +306,8 @@ impl Rig {
     /// controller's step limits, for the slow motion of drilling).
     fn measure_noise(&mut self, cfg: &SystemConfig) -> Result<FusionConfig, FusionFigureError> {
         let ids = [
-            self.bodies.tool.clone(),
-            self.bodies.base.clone(),
+            self.bodies.drill.clone(),
+            self.bodies.robot_base.clone(),
             self.bodies.patient.clone(),
         ];
         let tool_t_tcp = Transform::from_isometry(self.world.scene().tool_t_tcp);
@@ -327,8 +329,8 @@ impl Rig {
             let m = f.markers.iter().find(|m| &m.id == id)?;
             m.pose.value().map(|p| *p.isometry())
         };
-        let iso = find(&self.bodies.base)?.inverse()
-            * find(&self.bodies.tool)?
+        let iso = find(&self.bodies.robot_base)?.inverse()
+            * find(&self.bodies.drill)?
             * self.world.scene().tool_t_tcp;
         Some(OpticalPose {
             measured_at_us: f.measured_at.0,
@@ -348,7 +350,7 @@ impl Rig {
 
     /// The true TCP in `rob`.
     fn truth(&self) -> Option<Isometry3<f64>> {
-        Some(self.world.truth(&self.bodies.base)?.inverse() * self.world.true_tcp())
+        Some(self.world.truth(&self.bodies.robot_base)?.inverse() * self.world.true_tcp())
     }
 
     /// Steps the robot at its link cycle and the filters every 20 ms until the motion and the

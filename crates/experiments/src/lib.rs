@@ -10,6 +10,4 @@ pub mod faults;
 pub mod figures;
 pub mod fusion_figure;
 pub mod lateral;
-pub mod prediction;
-pub mod procedures;
-pub mod station;
+pub mod setup;

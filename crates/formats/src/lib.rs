@@ -1,4 +1,5 @@
-//! The files otodrill reads and writes (layer 5 of `ARCHITECTURE.md`).
+//! The files otodrill reads and writes. Used by every layer above the codecs; depends on
+//! geometry only.
 //!
 //! # Internal convention
 //!
@@ -17,6 +18,7 @@
 //! | [`points`] | `*.json`, `*.mrk.json` | point sets: `[[x, y, z], ...]` or a Slicer fiducial list |
 //! | [`markups`] | `*.mrk.json` | 3D Slicer markups: fiducial lists and plans (one `Line` per trajectory, point 0 entry, point 1 target) |
 //! | [`poses`] | `*.json`, `*.csv` | pose lists: 4x4 row-major matrices (JSON or 16-column CSV) or `x, y, z, q0, qx, qy, qz` (CSV), optional `t_s` timestamps |
+//! | [`setup`] | `*.json` | the set-up's results: registration, drill and hand-eye calibration, with `schema_version` |
 //! | [`system`] | `systems/*.toml` | a site's robot, tracker, tools and filter / controller parameters |
 //!
 //! Quaternions in our files are scalar first (`q0, qx, qy, qz`, the paper's eq. 1). Poses are
@@ -33,6 +35,7 @@ pub mod markups;
 pub mod mcap;
 pub mod points;
 pub mod poses;
+pub mod setup;
 pub mod sim;
 pub mod system;
 

@@ -1,6 +1,7 @@
 //! `[sim]` of a system file: how the world simulator models this system. Ignored when driving
-//! real devices. Every key has a default (the simulator's defaults of `hardware.md`), so a
-//! system file may leave the section out.
+//! real devices. Every key has a default (from data sheets and the literature, or marked as an
+//! assumption; `docs/system-files.md` gives each source), so a system file may leave the
+//! section out.
 
 use serde::{Deserialize, Serialize};
 
@@ -127,7 +128,8 @@ pub struct SimToolsConfig {
     pub calibration_deflection_mm: [f64; 3],
 }
 
-/// The as-built robot's kinematic errors, presets of hardware.md §3.
+/// The as-built robot's kinematic errors, as presets (the magnitudes and their TCP errors are
+/// documented on `otodrill_world::kinematics::KinematicErrors`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum KinematicErrorPreset {

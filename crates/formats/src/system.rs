@@ -36,14 +36,16 @@ pub struct SystemConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum RobotKind {
-    /// KUKA RSI over Ethernet (XML over UDP); the controller sends, we reply (protocols.md §1).
+    /// KUKA RSI over Ethernet (XML over UDP); the controller sends, we reply
+    /// (`docs/devices/kuka-rsi.md`).
     KukaRsi,
-    /// Mitsubishi MELFA real-time external control `Mxt` (UDP, we send) (protocols.md §2).
+    /// Mitsubishi MELFA real-time external control `Mxt` (UDP, we send)
+    /// (`docs/devices/melfa-mxt.md`).
     MelfaMxt,
 }
 
-/// RSI correction semantics (protocols.md §1.4): `absolute` = total offset since `RSI_ON`,
-/// `relative` = an increment per cycle.
+/// RSI correction semantics, set in KRL by `RSI_ON(#ABSOLUTE)` or `RSI_ON(#RELATIVE)`:
+/// `absolute` = total offset since `RSI_ON`, `relative` = an increment per cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum CorrectionMode {
@@ -101,9 +103,9 @@ pub struct RobotConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TrackerKind {
-    /// ART DTrack2 UDP ASCII output (protocols.md §4).
+    /// ART DTrack2 UDP ASCII output (`docs/devices/art-dtrack.md`).
     Dtrack,
-    /// NDI Combined API over serial or TCP (protocols.md §3).
+    /// NDI Combined API over serial or TCP (`docs/devices/ndi-polaris.md`).
     Ndi,
 }
 
@@ -216,7 +218,7 @@ pub struct IgtlConfig {
     pub port: u16,
 }
 
-/// OpenIGTLink's customary port (protocols.md §5.1).
+/// OpenIGTLink's customary port (3D Slicer's and PLUS's default).
 pub const DEFAULT_IGTL_PORT: u16 = 18944;
 
 fn default_igtl_port() -> u16 {
@@ -241,7 +243,7 @@ pub enum Endpoint {
     },
 }
 
-/// Baud rates the NDI `COMM` command can select (protocols.md §3.1).
+/// Baud rates the NDI `COMM` command can select (ndicapi's `ndiCOMMHelper` codes 0-7 and A).
 pub const NDI_BAUD_RATES: [u32; 9] = [
     9600, 14400, 19200, 38400, 57600, 115200, 230400, 921600, 1228739,
 ];

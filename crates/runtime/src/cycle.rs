@@ -122,7 +122,8 @@ const ENCODER_BUFFER: usize = 64;
 fn relabel_tcp(
     measured_cp: &Transform<Base, otodrill_geometry::frames::Ee>,
 ) -> Transform<Base, Tcp> {
-    // The controller's TOOL is the drill tip: its `ee` is our `tcp` (sec. 4.3, issue 3).
+    // The controller's TOOL is set to the drill tip (the system file's
+    // `robot.correction_tool = "tcp"`), so the pose it reports as its `ee` is our `tcp`.
     measured_cp.relabel()
 }
 

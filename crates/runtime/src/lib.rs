@@ -4,7 +4,7 @@
 //! (`otodrill-sim`), which attaches through the same trait and a [`link::Observer`]. Nothing
 //! here depends on a simulator.
 
-pub mod capture;
+pub mod connect;
 pub mod cycle;
 pub mod evdev;
 pub mod hmi;

@@ -18,8 +18,8 @@ pub struct Tap {
 
 /// The devices of one session, as the loop sees them.
 pub trait Link {
-    /// The time of the loop's cycle zero: the first cycle runs one cycle after it.
-    fn loop_start(&self) -> TimeUs;
+    /// The devices' time now, on the loop's clock: a run's first cycle comes one cycle later.
+    fn now(&self) -> TimeUs;
     /// Runs the devices to `t` and returns what the drivers delivered since the last call.
     fn exchange(&mut self, t: TimeUs) -> Tap;
     /// Hands the cycle's command to the robot (it acts in the robot's next cycle) and switches

@@ -1,4 +1,4 @@
-//! The procedure as a state machine (issue 5, item 6): idle → registered → calibrated → aligned
+//! The procedure as a state machine: idle → registered → calibrated → aligned
 //! → drilling → retracting → done, with a latched fault and the operator's resume. Every
 //! transition is logged with its reason. Drilling is impossible until registration and
 //! calibration have passed their quality gates.
@@ -92,6 +92,8 @@ pub struct Transition {
 /// Why an event was refused (the state does not change).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Refused {
+    #[error("{what} {value:.3} mm is not a measured value (finite, not negative)")]
+    NotMeasured { what: &'static str, value: f64 },
     #[error("{what} {value:.3} mm exceeds its gate of {gate:.3} mm")]
     Gate {
         what: &'static str,
@@ -113,8 +115,12 @@ pub struct Procedure {
     log: Vec<Transition>,
 }
 
+/// A residual passes its gate when it was measured (finite, not negative) and is within it.
 fn gate(what: &'static str, value: f64, gate: f64) -> Result<(), Refused> {
-    match value.is_finite() && value <= gate {
+    if !(value.is_finite() && value >= 0.0) {
+        return Err(Refused::NotMeasured { what, value });
+    }
+    match value <= gate {
         true => Ok(()),
         false => Err(Refused::Gate { what, value, gate }),
     }

@@ -23,23 +23,19 @@
 //! the operator switches the drill as the procedure asks, and sets the spin-up time to at
 //! least the drill's own.
 //!
-//! **Setup moves.** Before the loop's time starts, [`Realtime::move_by`] moves the robot within
-//! the system's step limits and [`Realtime::record_at_rest`] waits for it to come to rest and
-//! keeps what the devices report there (`otodrill run` calibrates the robot base so). Nothing
-//! supervises these moves but their own checks (a silent robot, a robot that does not come to
-//! rest, a tracker that delivers too little) and the controller's limits.
+//! **Setup.** Before the loop's time starts, the session's set-up steps drive this link cycle by
+//! cycle like the loop does (the session crate's station): every exchange waits for its
+//! cycle's time and for the controller's message, so the set-up's moves answer the controller
+//! as the loop's do.
 
 use std::time::{Duration, Instant};
 
-use nalgebra::{Isometry3, Vector3};
-use otodrill_algorithms::control::steps_within;
 use otodrill_devices::{
     DeviceError, Robot, RobotCommand, RobotState, Sample, TimeUs, Tracker, TrackerFrame,
 };
 use otodrill_drivers::melfa::MelfaDriver;
 use otodrill_drivers::rsi::RsiServer;
 
-use crate::capture::{CaptureError, Hold};
 use crate::link::{Link, Tap};
 
 /// The longest the link waits on the robot's socket before it polls the tracker again.
@@ -118,54 +114,6 @@ pub struct RealtimeStats {
 pub enum RealtimeError {
     #[error("the robot sent nothing for {0:.1} s")]
     NoRobot(f64),
-    #[error("the robot stopped answering during a setup move")]
-    RobotSilent,
-    #[error("the robot refused a step: {0}")]
-    Refused(DeviceError),
-    #[error("the robot did not come to rest within {0:.1} s")]
-    NotSettled(f64),
-    #[error("the tracker delivered {got} of {want} frames in {secs:.1} s with the robot at rest")]
-    FewFrames { got: usize, want: usize, secs: f64 },
-}
-
-/// How far the robot may move in one loop cycle, and how long a cycle is (the system file's
-/// `robot.max_step_mm`, `max_step_deg` and `cycle_ms`).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StepLimits {
-    pub max_step_mm: f64,
-    pub max_step_rad: f64,
-    pub cycle: Duration,
-}
-
-/// The robot is at rest when this many of its states in a row lie within [`REST_MM`] and
-/// [`REST_RAD`] of the first of them.
-const REST_STATES: usize = 5;
-const REST_MM: f64 = 0.005;
-const REST_RAD: f64 = 1e-4;
-
-/// What the devices reported with the robot at rest, from its arrival on: every robot state,
-/// and the tracker frames measured after the arrival (older ones may show it still moving:
-/// the tracker's latency). Link clock.
-#[derive(Debug, Clone, Default)]
-pub struct AtRest {
-    pub robot: Vec<Sample<RobotState>>,
-    pub frames: Vec<TrackerFrame>,
-}
-
-/// Whether `states` (at least [`REST_STATES`]) end in [`REST_STATES`] poses close together.
-fn at_rest(states: &[Sample<RobotState>]) -> bool {
-    let Some(last) = states.len().checked_sub(REST_STATES).map(|k| &states[k..]) else {
-        return false;
-    };
-    let poses: Vec<&Isometry3<f64>> = last
-        .iter()
-        .filter_map(|s| s.value().map(|v| v.measured_cp.isometry()))
-        .collect();
-    poses.len() == REST_STATES
-        && poses.iter().all(|p| {
-            let d = poses[0].inverse() * *p;
-            d.translation.vector.norm() <= REST_MM && d.rotation.angle() <= REST_RAD
-        })
 }
 
 /// Real devices on the wall clock; see the [module documentation](self).
@@ -298,119 +246,17 @@ impl Realtime {
         }
     }
 
-    /// Records every tracker frame for `duration` while the robot holds still (the loop has
-    /// not run: every answer to the controller is a hold). For the fusion's noise.
-    pub fn record_static(&mut self, duration: Duration) -> Vec<TrackerFrame> {
-        let until = TimeUs(self.link_now().0 + duration.as_micros() as i64);
-        let mut frames = Vec::new();
-        while self.link_now() < until {
-            let next = TimeUs(self.link_now().0 + 5_000);
-            self.service_until(next.min(until), |s| s.frame.is_some());
-            frames.extend(self.frame.take());
-        }
-        self.malformed = 0;
-        frames
-    }
-
-    /// Moves the robot by `translation_mm` and the rotation vector `rotation_rad` (BASE, about
-    /// the TCP) in equal steps within `limits`, one a cycle, each answering a message of the
-    /// controller that followed the previous step (so that none is overwritten unsent). Before
-    /// the loop runs (setup moves such as the base's calibration).
-    pub fn move_by(
-        &mut self,
-        translation_mm: &Vector3<f64>,
-        rotation_rad: &Vector3<f64>,
-        limits: &StepLimits,
-    ) -> Result<(), RealtimeError> {
-        let n = steps_within(
-            translation_mm,
-            rotation_rad,
-            limits.max_step_mm,
-            limits.max_step_rad,
-        );
-        let step = RobotCommand::Step {
-            translation_mm: translation_mm / f64::from(n),
-            rotation_rad: rotation_rad / f64::from(n),
-        };
-        let cycle_us = limits.cycle.as_micros() as i64;
-        let mut due = self.link_now();
-        for _ in 0..n {
-            due = TimeUs(due.0 + cycle_us);
-            self.service_until(due, |_| false);
-            let grace = TimeUs(self.link_now().0 + self.robot.cycle_us().max(cycle_us));
-            self.service_until(grace, |s| s.robot_state.is_some());
-            if self.robot_state.take().is_none() {
-                return Err(RealtimeError::RobotSilent);
-            }
-            let now = self.link_now();
-            self.robot
-                .servo(now, step)
-                .map_err(RealtimeError::Refused)?;
-        }
-        Ok(())
-    }
-
-    /// Waits up to `timeout` for the robot to come to rest (its reported pose unchanged for a
-    /// few of its cycles), then collects its states and the tracker frames measured after its
-    /// arrival until `frames` of them are in (again up to `timeout`).
-    pub fn record_at_rest(
-        &mut self,
-        frames: usize,
-        timeout: Duration,
-    ) -> Result<AtRest, RealtimeError> {
-        let mut rest = AtRest::default();
-        let until = TimeUs(self.link_now().0 + timeout.as_micros() as i64);
-        while !at_rest(&rest.robot) {
-            if !self.next_robot_state(until, &mut rest.robot)? {
-                return Err(RealtimeError::NotSettled(timeout.as_secs_f64()));
-            }
-        }
-        let arrived = rest.robot[rest.robot.len() - REST_STATES].measured_at();
-        rest.robot.drain(..rest.robot.len() - REST_STATES);
-        let until = TimeUs(self.link_now().0 + timeout.as_micros() as i64);
-        while rest.frames.len() < frames {
-            if !self.next_robot_state(until, &mut rest.robot)? {
-                return Err(RealtimeError::FewFrames {
-                    got: rest.frames.len(),
-                    want: frames,
-                    secs: timeout.as_secs_f64(),
-                });
-            }
-            let fresh = self.frame.take().filter(|f| f.measured_at > arrived);
-            rest.frames.extend(fresh);
-        }
-        Ok(rest)
-    }
-
-    /// Services the devices until the robot's next state, appended to `states` (`true`), or
-    /// until `until` (`false`); the robot must answer within a few of its cycles.
-    fn next_robot_state(
-        &mut self,
-        until: TimeUs,
-        states: &mut Vec<Sample<RobotState>>,
-    ) -> Result<bool, RealtimeError> {
-        let silent = TimeUs(self.link_now().0 + 3 * self.robot.cycle_us());
-        self.service_until(until.min(silent), |s| s.robot_state.is_some());
-        match self.robot_state.take() {
-            Some(s) => {
-                states.push(s);
-                Ok(true)
-            }
-            None if self.link_now() >= until => Ok(false),
-            None => Err(RealtimeError::RobotSilent),
-        }
-    }
-
     /// The loop's time zero is now: the next [`Link::exchange`] of the loop's first cycle
     /// waits one cycle from here.
     pub fn begin(&mut self) {
         self.zero_us = self.link_now().0;
+        self.stats = RealtimeStats::default();
         self.robot_state = None;
         self.frame = None;
         self.malformed = 0;
     }
 
-    /// The loop's time now (negative before [`Self::begin`]).
+    /// The loop's time now (the link's clock before [`Self::begin`]).
     pub fn now(&self) -> TimeUs {
         TimeUs(self.link_now().0 - self.zero_us)
     }
@@ -427,29 +273,10 @@ impl Realtime {
     }
 }
 
-/// How long one [`Hold::hold`] holds the robot before it returns the frames.
-const HOLD_SLICE: Duration = Duration::from_millis(100);
-
-/// The guided set-up steps ([`crate::capture`]) watch the tracker while the robot holds; a
-/// robot silent for three of its cycles ends them.
-impl Hold for Realtime {
-    fn hold(&mut self) -> Result<(TimeUs, Vec<TrackerFrame>), CaptureError> {
-        let frames = self.record_static(HOLD_SLICE);
-        let silent_us = self.link_now().since(self.robot_heard);
-        if silent_us > 3 * self.robot.cycle_us() {
-            return Err(CaptureError::Link(format!(
-                "the robot has sent nothing for {} ms",
-                silent_us / 1000
-            )));
-        }
-        Ok((self.now(), frames))
-    }
-}
-
 impl Link for Realtime {
     /// The loop's time starts at zero at [`Realtime::begin`].
-    fn loop_start(&self) -> TimeUs {
-        TimeUs(0)
+    fn now(&self) -> TimeUs {
+        Realtime::now(self)
     }
 
     fn exchange(&mut self, t: TimeUs) -> Tap {
@@ -506,26 +333,6 @@ mod tests {
         assert!(s.at_speed(TimeUs(1_200_000)));
         s.set(TimeUs(1_300_000), false);
         assert!(!s.at_speed(TimeUs(1_300_000)), "off at once");
-    }
-
-    #[test]
-    fn the_robot_is_at_rest_after_five_states_in_one_place() {
-        let state = |x_mm: f64| {
-            let pose = Isometry3::translation(x_mm, 0.0, 0.0);
-            let s = RobotState {
-                measured_cp: otodrill_geometry::Transform::from_isometry(pose),
-                joints_rad: [0.0; 6],
-                cycle: 0,
-            };
-            Sample::valid(s, TimeUs(0), TimeUs(0))
-        };
-        let moving: Vec<_> = (0..8).map(|k| state(k as f64 * 0.01)).collect();
-        assert!(!at_rest(&moving));
-        let mut arrived = moving.clone();
-        arrived.extend((0..4).map(|_| state(0.2001)));
-        assert!(!at_rest(&arrived), "four states are not enough");
-        arrived.push(state(0.2002));
-        assert!(at_rest(&arrived));
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! Recording and replay of the control loop (issue 5, item 8). A [`Recorder`] writes one MCAP
+//! Recording and replay of the control loop. A [`Recorder`] writes one MCAP
 //! file ([`otodrill_formats::mcap`]) that Foxglove Studio and other robotics viewers open, with
 //! JSON messages on three topics:
 //!

@@ -185,7 +185,7 @@ pub fn run(
         outputs_last: None,
         record_error: None,
     };
-    let mut t = link.loop_start();
+    let mut t = link.now();
     while t < until {
         t = TimeUs(t.0 + cycle_us);
         observer.before_cycle(t);

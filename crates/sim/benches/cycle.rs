@@ -1,7 +1,7 @@
 //! Wall time of one control cycle (filters, fusion, control law, supervisor):
-//! `cargo bench -p otodrill-runtime --bench cycle`. The inputs are recorded from a simulated
-//! drilling first, so the benchmark times the loop alone. Goal (issue 5): median under 10 µs,
-//! p99.9 under 50 µs.
+//! `cargo bench -p otodrill-sim --bench cycle`. The inputs are recorded from a simulated
+//! drilling first, so the benchmark times the loop alone. Goal: median under 10 µs, p99.9
+//! under 50 µs, a small share of the shortest robot cycle (RSI's 4 ms).
 
 use std::time::Instant;
 

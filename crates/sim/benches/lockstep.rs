@@ -1,6 +1,6 @@
 //! What the real protocols cost the loop in lockstep: one robot cycle of device exchange
 //! (world advance, robot and tracker messages encoded, sent on loopback, received, decoded)
-//! over the loopback link against the direct one. `cargo bench -p otodrill-runtime --bench
+//! over the loopback link against the direct one. `cargo bench -p otodrill-sim --bench
 //! lockstep`.
 
 use divan::Bencher;

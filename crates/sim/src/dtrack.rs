@@ -1,7 +1,7 @@
 //! The DTrack simulator: one UDP datagram per frame to a target at `rate_hz`, from a
 //! [`TrackerTruth`]. Its own frame clock: frame `k` is due at `k / rate_hz` and carries
 //! `fr k`, `ts` (or `ts2` with the latency), `6dcal N` and a `6d` line listing only the bodies
-//! the truth reports valid (bodies absent from `6d` are not tracked, §4.3).
+//! the truth reports valid (a body absent from `6d` is not tracked, as DTrackSDK reads it).
 //!
 //! [`DtrackSim::step`] sends the frames due by a given (virtual) time, for lockstep;
 //! [`DtrackSim::run`] loops it on a monotonic clock; [`DtrackSim::spawn`] on a thread.
@@ -130,7 +130,7 @@ impl DtrackSim {
                     quality: 1.0,
                     location_mm: [t.x, t.y, t.z],
                     euler_rad: None,
-                    // Column-wise (§4.2).
+                    // Column-wise, as DTrack writes b0..b8.
                     rotation_b: [
                         m3[(0, 0)],
                         m3[(1, 0)],

@@ -104,7 +104,7 @@ impl SimLink for Direct {
 }
 
 impl Link for Direct {
-    fn loop_start(&self) -> TimeUs {
+    fn now(&self) -> TimeUs {
         self.world.lock().now()
     }
 

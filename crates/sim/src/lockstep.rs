@@ -244,7 +244,7 @@ impl SimLink for Loopback {
 }
 
 impl Link for Loopback {
-    fn loop_start(&self) -> TimeUs {
+    fn now(&self) -> TimeUs {
         self.world.lock().now()
     }
 

@@ -1,10 +1,12 @@
-//! The MELFA controller's side of `Mxt` (`protocols.md` §2.3-2.4): listens on UDP; after the
-//! workstation's first command it sends one monitor packet per link cycle (7.1 ms) to that
-//! workstation, echoing `Command` and the requested types, with `dat`/`dat1..3` filled as each
-//! `RecvType` asks; counts `CCount` (monitor packets sent) and `TCount` (cycles without a command,
-//! wrapping); moves the TCP toward each MOVE's target pose, at most `max_step_*` per cycle (the
-//! controller's smoothing, and the reason a 40 ms target is reached over several 7.1 ms cycles);
-//! ends on `END`, or after `timeout_cycles` cycles without a command (`MXTTOUT`).
+//! The MELFA controller's side of `Mxt`, as the ROS drivers (`tork-a/melfa_robot`,
+//! Mitsubishi's `melfa_ros2_driver`) and the CR750/CR800 manuals describe it: listens on UDP;
+//! after the workstation's first command it sends one monitor packet per link cycle (7.1 ms)
+//! to that workstation, echoing `Command` and the requested types, with `dat`/`dat1..3` filled
+//! as each `RecvType` asks; counts `CCount` (monitor packets sent) and `TCount` (cycles without
+//! a command, wrapping); moves the TCP toward each MOVE's target pose, at most `max_step_*`
+//! per cycle (the controller's smoothing, and the reason a 40 ms target is reached over
+//! several 7.1 ms cycles); ends on `END`, or after `timeout_cycles` cycles without a command
+//! (`MXTTOUT`).
 //!
 //! One cycle is [`MelfaSim::step`] (time in, no clock read), so the world can drive it in virtual
 //! time; [`MelfaSim::run_realtime`] calls it on a wall-clock grid.

@@ -1,9 +1,12 @@
-//! The KUKA controller's side of RSI (`protocols.md` §1.6, "the test oracle"): a UDP client that
-//! sends `<Rob>` to the target every cycle, applies the `RKorr` corrections it gets back
-//! (relative or absolute), checks the IPOC echo, counts late replies, stops after the `Timeout`
-//! limit, clamps each correction to the configured per-cycle limits (like `AXISCORR`/POSCORR),
-//! stops when the total offset exceeds its monitor limit (like `AXISCORRMON`), honours `HOLDON`
-//! for a reply without a correction, and ends on `<Stop>1</Stop>`.
+//! The KUKA controller's side of RSI, the oracle the driver is tested against (no runnable
+//! controller simulator exists outside ROS; this one does what KUKA's RSI documentation, as
+//! quoted by ROS-I `kuka_experimental`, and the ROS-I and kroshu simulators describe): a UDP
+//! client that sends `<Rob>` to the target every cycle, applies the `RKorr` corrections it
+//! gets back (relative or absolute), checks the IPOC echo, counts late replies, stops after
+//! the `Timeout` limit, clamps each correction to the configured per-cycle limits (like
+//! `AXISCORR`/POSCORR), stops when the total offset exceeds its monitor limit (like
+//! `AXISCORRMON`), honours `HOLDON` for a reply without a correction, and ends on
+//! `<Stop>1</Stop>`.
 //!
 //! One cycle is [`RsiSim::step`]: read the replies that came in since the last `<Rob>`, judge
 //! them, then send the next `<Rob>`. It takes the time, so the world can drive it in virtual time;
@@ -28,7 +31,8 @@ use otodrill_drivers::rsi::motion::{
 };
 use otodrill_drivers::udp::recv_datagram;
 
-/// How the RSI `Timeout` limit counts late replies (protocols.md §6 item 1: unknown on RSI 3.x+).
+/// How the RSI `Timeout` limit counts late replies. No public source says whether RSI 3.x and
+/// later count them consecutively or since `RSI_ON`, so both are offered.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum LateCounting {
     /// Every late reply since RSI_ON counts (the safe reading, and the default).

@@ -1,6 +1,8 @@
 //! The tracker's volumetric error as a smooth field over space: a tracker's accuracy figure
 //! (0.25 mm RMS for the Polaris Spectra) is mostly a position-dependent bias that repeats at the
-//! same place, on top of a much smaller frame-to-frame jitter (0.08-0.10 mm, hardware.md §4).
+//! same place, on top of a much smaller frame-to-frame jitter (0.08-0.10 mm static jitter of
+//! NDI IR trackers including the Spectra: "Performance assessment of surgical tracking systems
+//! based on statistical process control and longitudinal QA", Comput Assist Surg 2023).
 //! A static marker therefore sees a constant error, and a moving one an error that changes
 //! slowly with its position.
 //!

@@ -1,4 +1,5 @@
-//! The CT scanner of sec. 6.3 (Xoran xCAT ENT, hardware.md §6): renders the acrylic block, its
+//! The CT scanner of sec. 6.3 (Xoran xCAT ENT, a mobile flat-panel cone-beam CT for head and
+//! neck; Zbijewski and Stayman 2009, Proc SPIE 7258): renders the acrylic block, its
 //! titanium spheres and the channels the burr really cut into a volume, through the project's
 //! one imaging module. Partial volume comes from supersampled painting, then a Gaussian blur
 //! and noise; the fiducials' localisation error is whatever the rendering and the localiser
@@ -14,9 +15,11 @@ use crate::phantom::Block;
 /// Scanner settings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CtParams {
-    /// Isotropic voxel size (hardware.md §6: 0.3 mm common, 0.4 mm option).
+    /// Isotropic voxel size (0.3 mm, the xCAT's common setting, 0.4 mm its coarser option: the
+    /// manufacturer's figures, not confirmed in a data sheet; the paper gives none).
     pub voxel_mm: f64,
-    /// Gaussian blur of the reconstruction, voxels (hardware.md §6: about 0.5).
+    /// Gaussian blur of the reconstruction, voxels (assumption: about 0.5, a cone-beam CT's
+    /// partial-volume blur).
     pub blur_voxels: f64,
     /// Image noise, HU.
     pub noise_hu: f64,

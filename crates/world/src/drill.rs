@@ -1,4 +1,4 @@
-//! The surgical drill (KOMET Lindemann burr NS1808.036, hardware.md §7) on its spindle, and the
+//! The surgical drill (KOMET Lindemann burr NS1808.036, paper sec. 6.1) on its spindle, and the
 //! record of what it cut.
 //!
 //! The spindle ramps to the commanded speed (10 000 and 20 000 r/min in the paper). The drill
@@ -10,9 +10,10 @@ use nalgebra::{Point3, Unit, Vector3};
 
 use crate::clock::TimeUs;
 
-/// Burr diameter, mm (".036" = 3.6 mm, hardware.md §7).
+/// Burr diameter, mm (KOMET's order codes end in the head size in 1/10 mm: ".036" = 3.6 mm).
 pub const BURR_DIAMETER_MM: f64 = 3.6;
-/// Cutting part of the burr from its tip, mm (hardware.md §7 sim default).
+/// Cutting part of the burr from its tip, mm (assumption: Lindemann cutters have a working part
+/// of about 10-20 mm; KOMET's catalogue was not available).
 pub const WORKING_LENGTH_MM: f64 = 15.0;
 /// The spindle cuts at or above this fraction of its set speed.
 const CUTTING_FRACTION: f64 = 0.9;

@@ -1,11 +1,13 @@
-//! Layer 5 of otodrill: the simulated world.
+//! The simulated world. It stands beside the layers, not among them: it may use the lower ones
+//! (geometry, algorithms, devices, formats, imaging), and no production crate depends on it.
 //!
 //! A KUKA KR 3 or Mitsubishi RV-3S that is repeatable but not absolutely accurate (sec. 3.1),
 //! an optical tracker that is noisy, slow and late (sec. 3.2), a patient who sometimes moves
 //! (sec. 5.2), in integer-microsecond virtual time. Every error source draws from its own seeded
 //! stream ([`streams`]), so one seed gives a bit-identical run and switching one source off does
-//! not change the others. Parameters come from data sheets and the paper
-//! (`shared/reference/hardware.md`), never tuned to flatter a result.
+//! not change the others. Parameters come from data sheets, the literature and the paper (each
+//! number's source is in the system files' comments and `docs/system-files.md`), never tuned to
+//! flatter a result.
 
 pub mod assistant;
 pub mod bias;

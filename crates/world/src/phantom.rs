@@ -1,7 +1,7 @@
 //! The phantoms of the paper's experiments (sec. 6.1 and 6.3), in their own frames (mm).
 //!
-//! The paper's figures are not in the text we have, so the geometry is our reconstruction
-//! (issue 4): holes in a 6 x 4 grid at 20 mm and 16 mm pitch centred on the 125 x 75 face,
+//! The paper's figures are not in the text we have, so the geometry is our reconstruction:
+//! holes in a 6 x 4 grid at 20 mm and 16 mm pitch centred on the 125 x 75 face,
 //! drilled through the 35 mm; five sphere mounts outside the hole grid, not coplanar; an acrylic
 //! block of 80 x 60 x 50 mm with three spheres and six trajectories 30 to 40 mm deep, inclined
 //! up to 30°.

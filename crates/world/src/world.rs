@@ -128,10 +128,13 @@ struct HandTools {
     rng: ChaCha8Rng,
 }
 
-/// Pointer tip manufacturing error and seating error on a ball, per axis (hardware.md §8).
+/// Pointer tip manufacturing error and seating error on a ball, per axis (assumption: with the
+/// tracker's noise they give a tip error of about 0.25 mm RMS 3-D, the usual figure for a
+/// Polaris-class pointer; no data sheet gives it).
 const POINTER_TIP_SIGMA_MM: f64 = 0.1;
 pub(crate) const SEATING_SIGMA_MM: f64 = 0.05;
-/// The surgical drill from its holder reference to its tip (hardware.md §7: 60 mm tip to collet).
+/// The surgical drill from its holder reference to its tip (assumption: 60 mm tip to collet;
+/// KOMET's catalogue dimensions of the NS1808.036 were not available).
 pub const DRILL_LENGTH_MM: f64 = 60.0;
 
 /// A phantom fixed to the patient's marker, and what the drill cut into it.

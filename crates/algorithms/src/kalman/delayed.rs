@@ -3,7 +3,7 @@
 //!
 //! Eq. 10's 12-state `x = [p(k-2), p(k-1), p(k), v(k)]` with eq. 12's
 //! `A = [[0,1,0,0],[0,0,1,0],[0,0,1,T],[0,0,0,1]]` (3x3 blocks) and
-//! `C = [[1,0,0,0],[0,0,0,1]]`. Ambiguities and what we chose (ARCHITECTURE.md section 4):
+//! `C = [[1,0,0,0],[0,0,0,1]]`. Where the paper is ambiguous, and what we chose:
 //!
 //! - eq. 11 is written as `x' = A x`, but eq. 12's A is a shift-and-integrate matrix: we run it
 //!   as the discrete `x(k+1) = A x(k) + w`, `y = C x + n`.

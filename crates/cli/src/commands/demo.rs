@@ -358,7 +358,7 @@ pub(super) fn run_systems(
     Ok(rows)
 }
 
-/// `report.json`'s object (issue 6, item 3).
+/// `report.json`'s object (its keys are listed in README.md).
 pub(super) fn report_json(rows: &[SystemRows], seed: u64, pipeline: &str) -> Value {
     let systems: serde_json::Map<String, Value> = rows
         .iter()

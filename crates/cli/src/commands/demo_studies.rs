@@ -1,4 +1,4 @@
-//! The demo's opt-in studies (issue 6, items 3-4): `--compare` runs the paper's pipeline and
+//! The demo's opt-in studies: `--compare` runs the paper's pipeline and
 //! ours on the same seed and each fusion improvement alone; `--budget` reruns the lateral
 //! experiment with each error source switched off. Both write JSON beside the report and
 //! return the markdown that report.md shows.
@@ -10,8 +10,8 @@ use otodrill_algorithms::kalman::Components;
 use otodrill_algorithms::stats::{DeviationStats, deviation_stats};
 use otodrill_experiments::budget::{Source, without};
 use otodrill_experiments::lateral::{Pipeline, RunOptions};
-use otodrill_experiments::prediction::TargetPrediction;
 use otodrill_formats::system::SystemConfig;
+use otodrill_session::prediction::TargetPrediction;
 use serde_json::{Value, json};
 
 use super::demo::{Args, SystemRows, label, lateral, report_json, run_systems, title, write_json};
@@ -265,7 +265,7 @@ fn face_prediction(predicted: &[TargetPrediction], measured: &[[f64; 2]]) -> Val
     })
 }
 
-/// The prediction before drilling (issue 6, item 5) of one system, as JSON.
+/// The prediction before drilling of one system, as JSON.
 pub(super) fn prediction_json(r: &SystemRows) -> Value {
     let l = &r.result;
     let mut v = json!({

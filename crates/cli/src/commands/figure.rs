@@ -1,5 +1,5 @@
 //! `otodrill figure fusion [--system FILE] [--out DIR] [--seed N]`: the paper's figures on the
-//! simulated systems, each written as PNG, SVG and the CSV behind it (issue 5, item 10).
+//! simulated systems, each written as PNG, SVG and the CSV behind it.
 
 use std::path::PathBuf;
 

@@ -1,7 +1,7 @@
 //! `otodrill replay LOG [--kp-position X] [--ki-position-per-s X] [--kp-orientation X]
 //! [--ki-orientation-per-s X]`: rebuilds the control loop from a recording (MCAP, written by
 //! the runtime's recorder), feeds it the recorded inputs and compares every command with the
-//! recorded one bit for bit (issue 5, item 8).
+//! recorded one bit for bit.
 //!
 //! Prints the report as JSON: `cycles`, `identical`, `first_divergence_cycle` (from 0) and its
 //! `first_divergence_time_us`, `max_command_difference_mm` / `_rad`, `overrides`. Exit status:

@@ -1,21 +1,21 @@
 //! `otodrill run`'s OpenIGTLink stream to 3D Slicer (docs/run.md): every tool the tracker sees
-//! during the pointer's steps ([`Watched`]), then during the loop the drill's, the robot base's
-//! and the patient's markers, the drill's tip in the tracker and on the image, and the plan
-//! ([`Stream`]).
+//! during the set-up ([`Watched`]), then during the loop ([`Streamed`]) the drill's, the robot
+//! base's and the patient's markers, the drill's tip in the tracker and on the image, and the
+//! plan ([`Stream`]).
 
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use nalgebra::{Isometry3, Point3, Vector3};
-use otodrill_devices::{MarkerId, TimeUs, TrackerFrame};
+use otodrill_devices::{MarkerId, RobotCommand, TimeUs, TrackerFrame};
 use otodrill_drivers::igtl::{IgtlServer, ServerConfig, ServerEvent};
 use otodrill_formats::markups::Trajectory;
 use otodrill_formats::system::SystemConfig;
-use otodrill_geometry::frames::Cam;
+use otodrill_geometry::Transform;
+use otodrill_geometry::frames::{Cam, Img, Pat, Tcp, Tool};
 use otodrill_protocols::igtl::{Body, Message, PointRecord, Timestamp, TransformBody};
-use otodrill_runtime::capture::{CaptureError, Hold};
+use otodrill_runtime::link::{Link, Tap};
 use otodrill_runtime::realtime::Realtime;
 
-use super::run::{Drill, Registration};
 use super::track::plus_name;
 
 /// How often the plan is sent again to OpenIGTLink clients, µs.
@@ -81,10 +81,9 @@ fn unix_now_s() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64())
 }
 
-/// The link while the operator works with the pointer: every tool of the system file the
-/// tracker sees (the pointer and the detent among them) goes to the OpenIGTLink clients as
-/// `<Tool>ToTracker` with each frame, so that 3D Slicer shows the pointer during the
-/// registration.
+/// The link during the set-up: every tool of the system file the tracker sees (the pointer
+/// and the detent among them) goes to the OpenIGTLink clients as `<Tool>ToTracker` with each
+/// frame, so that 3D Slicer shows the pointer during the registration.
 pub(super) struct Watched<'a> {
     link: &'a mut Realtime,
     server: Option<&'a mut IgtlServer>,
@@ -119,21 +118,40 @@ impl<'a> Watched<'a> {
     }
 }
 
-impl Hold for Watched<'_> {
-    fn hold(&mut self) -> Result<(TimeUs, Vec<TrackerFrame>), CaptureError> {
-        let (t, frames) = self.link.hold()?;
-        if let Some(server) = self.server.as_deref_mut() {
-            server.poll();
-            for f in &frames {
-                let unix_s = self.unix_zero_s + f.measured_at.as_secs_f64();
-                for (id, device) in &self.devices {
-                    if let Some(p) = f.pose::<Cam>(id) {
-                        send_pose(server, unix_s, device, p.isometry());
-                    }
-                }
+impl Watched<'_> {
+    fn stream(&mut self, frame: &TrackerFrame) {
+        let Some(server) = self.server.as_deref_mut() else {
+            return;
+        };
+        server.poll();
+        let unix_s = self.unix_zero_s + frame.measured_at.as_secs_f64();
+        for (id, device) in &self.devices {
+            if let Some(p) = frame.pose::<Cam>(id) {
+                send_pose(server, unix_s, device, p.isometry());
             }
         }
-        Ok((t, frames))
+    }
+}
+
+impl Link for Watched<'_> {
+    fn now(&self) -> TimeUs {
+        self.link.now()
+    }
+
+    fn exchange(&mut self, t: TimeUs) -> Tap {
+        let tap = self.link.exchange(t);
+        if let Some(f) = &tap.frame {
+            self.stream(f);
+        }
+        tap
+    }
+
+    fn send(&mut self, t: TimeUs, command: &RobotCommand, spindle_on: bool) {
+        self.link.send(t, command, spindle_on);
+    }
+
+    fn spindle_at_speed(&mut self) -> bool {
+        self.link.spindle_at_speed()
     }
 }
 
@@ -150,8 +168,8 @@ impl Stream {
     pub(super) fn new(
         server: IgtlServer,
         markers: &[MarkerId; 3],
-        reg: &Registration,
-        drill: &Drill,
+        pat_t_img: &Transform<Pat, Img>,
+        tool_t_tcp: &Transform<Tool, Tcp>,
         t: &Trajectory,
     ) -> Self {
         Self {
@@ -161,8 +179,8 @@ impl Stream {
                 .clone()
                 .map(|m| format!("{}ToTracker", plus_name(&m.0))),
             markers: markers.clone(),
-            tool_t_tcp: *drill.tool_t_tcp.isometry(),
-            ras_t_pat: ras_t_lps() * reg.pat_t_img.inverse().isometry(),
+            tool_t_tcp: *tool_t_tcp.isometry(),
+            ras_t_pat: ras_t_lps() * pat_t_img.inverse().isometry(),
             plan: plan_message(t),
             next_plan: TimeUs(i64::MIN),
         }
@@ -211,5 +229,59 @@ impl Stream {
                 self.send("TcpToRAS", f.measured_at, &ras_t_tcp);
             }
         }
+    }
+}
+
+/// The real-time link as the loop drives it, with the loop's stream.
+pub(super) struct Streamed {
+    pub(super) link: Realtime,
+    pub(super) stream: Option<Stream>,
+}
+
+impl Streamed {
+    /// The loop's stream over `server`, if there is one, once the registration and the drill
+    /// are known.
+    pub(super) fn new(
+        link: Realtime,
+        server: Option<IgtlServer>,
+        roles: &otodrill_session::roles::Roles,
+        pat_t_img: &Transform<Pat, Img>,
+        result: &otodrill_session::setup::SetupResult,
+        t: &Trajectory,
+    ) -> Self {
+        let markers = roles.loop_markers();
+        let stream =
+            server.map(|s| Stream::new(s, &markers, pat_t_img, &result.drill.tool_t_tcp, t));
+        Self { link, stream }
+    }
+
+    /// The loop's time zero is now.
+    pub(super) fn begin(&mut self) {
+        self.link.begin();
+        if let Some(s) = &mut self.stream {
+            s.begin();
+        }
+    }
+}
+
+impl Link for Streamed {
+    fn now(&self) -> TimeUs {
+        self.link.now()
+    }
+
+    fn exchange(&mut self, t: TimeUs) -> Tap {
+        let tap = self.link.exchange(t);
+        if let Some(s) = &mut self.stream {
+            s.cycle(t, tap.frame.as_ref());
+        }
+        tap
+    }
+
+    fn send(&mut self, t: TimeUs, command: &RobotCommand, spindle_on: bool) {
+        self.link.send(t, command, spindle_on);
+    }
+
+    fn spindle_at_speed(&mut self) -> bool {
+        self.link.spindle_at_speed()
     }
 }

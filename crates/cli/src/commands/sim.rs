@@ -1,5 +1,5 @@
 //! `otodrill sim robot ...` and `otodrill sim tracker ...`: each device's side of its protocol,
-//! as a command (issue 3, item 3).
+//! as a command.
 
 use super::{sim_robot, sim_run, sim_tracker, sim_world};
 

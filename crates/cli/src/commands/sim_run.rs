@@ -1,7 +1,7 @@
 //! `otodrill sim run --system FILE [--plan FILE] [--seed N] [--inject FAULT@SECONDS ...]
 //! [--direct]`: one drilling in virtual time against the world, every device behind its real
 //! protocol on loopback in lockstep (or, `--direct`, without protocols), with faults injected,
-//! and a JSON summary of how the workstation stopped (issue 5, item 9). `--record FILE` keeps
+//! and a JSON summary of how the workstation stopped. `--record FILE` keeps
 //! the loop's MCAP recording.
 
 use std::path::PathBuf;

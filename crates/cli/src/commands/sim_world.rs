@@ -1,5 +1,5 @@
 //! `otodrill sim world --system FILE --robot HOST:PORT --tracker HOST:PORT`: the system's robot
-//! and tracker simulators on one simulated world (issue 4, item 8), so the tracker sees the
+//! and tracker simulators on one simulated world, so the tracker sees the
 //! robot that the robot simulator moves. Both speak their real protocols; both run in real time
 //! and advance the shared world to the wall clock.
 //!
@@ -22,7 +22,7 @@ use std::time::Duration;
 use anyhow::Context;
 use otodrill_devices::MarkerId;
 use otodrill_devices::TimeUs;
-use otodrill_experiments::procedures::{LONG_BIT_MM, SHORT_BIT_MM};
+use otodrill_experiments::setup::{LONG_BIT_MM, SHORT_BIT_MM};
 use otodrill_formats::system::{CorrectionMode, RobotKind, SystemConfig, ToolRole, TrackerKind};
 use otodrill_protocols::rsi::CorrectionMode as RsiMode;
 use otodrill_sim::dtrack::{DtrackSim, DtrackSimConfig};

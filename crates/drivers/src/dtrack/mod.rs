@@ -1,5 +1,5 @@
-//! ART DTrack2/DTRACK3 receiver on UDP (`protocols.md` §4), implementing [`Tracker`], and the
-//! tracker simulator ([`sim::DtrackSim`]).
+//! ART DTrack2/DTRACK3 receiver on UDP, implementing [`Tracker`] (the format: ART's DTrackSDK;
+//! see `docs/devices/art-dtrack.md`). The tracker simulator is `otodrill_sim::dtrack::DtrackSim`.
 //!
 //! The receiver binds `LISTEN:PORT` non-blocking; each poll drains the socket, decodes every
 //! datagram with `otodrill_protocols::dtrack` and returns the newest new frame. Rules:

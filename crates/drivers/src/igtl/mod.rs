@@ -1,9 +1,11 @@
-//! OpenIGTLink over TCP (`protocols.md` §5), default port 18944: a server that accepts any
-//! number of clients and sends them TRANSFORM and STATUS messages (as PLUS does), and a client
-//! that connects and receives. Both are non-blocking: `poll` reads what arrived and returns.
+//! OpenIGTLink over TCP, default port 18944 (see `docs/devices/openigtlink.md`): a server that
+//! accepts any number of clients and sends them TRANSFORM and STATUS messages (as PLUS does),
+//! and a client that connects and receives. Both are non-blocking: `poll` reads what arrived
+//! and returns.
 //!
-//! The server answers queries (§5.4): `GET_TRANS`/`GET_TRANSFOR`/`GET_TRANSFORM` with the
-//! newest TRANSFORM of the device name asked for (every device when the name is empty, a
+//! The server answers queries (`query.md` of the OpenIGTLink specification):
+//! `GET_TRANS`/`GET_TRANSFOR`/`GET_TRANSFORM` with the newest TRANSFORM of the device name
+//! asked for (every device when the name is empty, a
 //! STATUS "not found" when there is none); `GET_STATUS` with the newest STATUS; `STT_<type>`
 //! and `STP_<type>` with `RTS_<type>` status 0, and they start and stop the broadcast to that
 //! client; any other `GET_` with a STATUS "unknown instruction".

@@ -1,8 +1,9 @@
-//! Mitsubishi MELFA real-time external control (`Mxt`) driver (`protocols.md` §2): a UDP
-//! *client* of the controller.
+//! Mitsubishi MELFA real-time external control (`Mxt`) driver: a UDP *client* of the controller
+//! (see `docs/devices/melfa-mxt.md`).
 //!
-//! Sequence (§2.3): the first packet (`Command` 0, `SendType` 0, asking for a POSE in `dat` and
-//! the JOINTs in `dat1`); from then on the controller sends one monitor packet per link cycle
+//! Sequence (as in the ROS drivers `tork-a/melfa_robot` and Mitsubishi's `melfa_ros2_driver`):
+//! the first packet (`Command` 0, `SendType` 0, asking for a POSE in `dat` and the JOINTs in
+//! `dat1`); from then on the controller sends one monitor packet per link cycle
 //! (7.1 ms on CR750/CR751, 3.5 ms on CR800-R/D) and the driver answers each with a `MOVE` to
 //! the current target pose. The runtime sets a new target with [`Robot::servo`] at its own rate
 //! (the paper: every 40 ms); the driver repeats the current target in between. **Holding still**

@@ -1,5 +1,5 @@
-//! The NDI host: the Combined API session of `protocols.md` §3.4 at connect time, then
-//! non-blocking BX (or TX) polling that implements [`Tracker`].
+//! The NDI host: the Combined API start-up session (`otodrill_protocols::ndi::Session`) at
+//! connect time, then non-blocking BX (or TX) polling that implements [`Tracker`].
 //!
 //! Connect (blocking, with timeouts, before the control loop starts): serial only: break and
 //! wait briefly for `RESET`; `INIT` (a device left tracking by an earlier host answers ERROR0C:
@@ -322,7 +322,7 @@ impl NdiTracker {
             )));
         }
         if let Transition::SwitchComm(s) = self.session.apply(cmd, &reply) {
-            // The OKAY came at the old rate; now both ends change (§3.1).
+            // The OKAY came at the old rate; now both ends change.
             self.link
                 .set_baud(s.baud.bits_per_second())
                 .map_err(|e| DeviceError::Io(format!("baud switch: {e}")))?;

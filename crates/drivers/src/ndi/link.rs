@@ -6,8 +6,9 @@
 //! (Linux `BOTHER`, so NDI's 1228739 too), `tcsendbreak` and `openpt` for the simulator's
 //! pseudo-terminal from one crate, and leaves the file descriptor non-blocking so the
 //! driver's poll never waits. Over a pty the baud rate and the break are only stored settings
-//! (`ARCHITECTURE.md` §7), which is why the baud switch is tested at the session level with an
-//! in-process line that garbles bytes when the two ends' rates differ (see `driver` tests).
+//! (a pseudo-terminal has no line to clock), which is why the baud switch is tested at the
+//! session level with an in-process line that garbles bytes when the two ends' rates differ
+//! (see `driver` tests).
 
 use std::fs::File;
 use std::io::{self, Read, Write};

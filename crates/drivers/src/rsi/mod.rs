@@ -1,5 +1,6 @@
-//! KUKA RSI Ethernet XML driver (`protocols.md` §1): a UDP *server*. The controller sends one
-//! `<Rob>` datagram per interpolation cycle; [`RsiServer`] replies with one `<Sen>` per datagram,
+//! KUKA RSI Ethernet XML driver (see `docs/devices/kuka-rsi.md`): a UDP *server*. The
+//! controller sends one `<Rob>` datagram per interpolation cycle; [`RsiServer`] replies with
+//! one `<Sen>` per datagram,
 //! to the datagram's source address, echoing its IPOC verbatim, carrying a Cartesian `RKorr`
 //! correction for the TCP (the robot's TOOL) in BASE.
 //!

@@ -65,8 +65,8 @@ pub fn clamp_increment(v: &Vector6<f64>, max_mm: f64, max_rad: f64) -> (Vector6<
 }
 
 /// A decorator that limits every [`RobotCommand::Step`] to `max_step_mm` and `max_step_rad`
-/// per call before it reaches the wrapped robot ("limits as decorators around a command sink",
-/// ARCHITECTURE.md §5). Everything else passes through.
+/// per call before it reaches the wrapped robot: limits wrap the command sink, so every robot
+/// driver gets the same checks without knowing of them. Everything else passes through.
 #[derive(Debug)]
 pub struct Limited<R> {
     inner: R,

@@ -111,7 +111,7 @@ pub struct Marker {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Frame {
     pub frame_counter: Option<u32>,
-    /// `ts`: seconds since midnight (UTC per ART [U]).
+    /// `ts`: seconds since midnight (UTC according to ART; not confirmed in DTrackSDK).
     pub timestamp_s: Option<f64>,
     pub ts2: Option<Ts2>,
     /// `6dcal`: number of calibrated bodies.

@@ -20,7 +20,8 @@ use crate::seam::TrackerTruth;
 /// What the simulated device has and how fast it runs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NdiDeviceConfig {
-    /// The frame clock, Hz (Polaris: 60 Hz, §3.6).
+    /// The frame clock, Hz (Polaris: the frame number advances at a constant 60 Hz, NDI's API
+    /// guide as quoted by scikit-surgerynditracker).
     pub rate_hz: f64,
     /// Wired tools plugged at power-up: port handle and the truth's marker.
     pub wired: Vec<(u8, MarkerId)>,
@@ -360,7 +361,7 @@ impl NdiDevice {
 }
 
 /// Writes a NaN over q0 of the first tool of a BX reply when that tool is valid, and fixes the
-/// body's CRC (§3.5 layout: 6-byte header, handle count, handle, status 0x01, then q0).
+/// body's CRC (BX layout: 6-byte header, handle count, handle, status 0x01, then q0).
 fn nan_in_bx(reply: &mut [u8]) {
     let n = reply.len();
     if n < 6 + 3 + 4 + 2 || reply.get(8) != Some(&0x01) {

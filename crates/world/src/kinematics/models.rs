@@ -1,4 +1,5 @@
-//! Nominal kinematics of the paper's two robots, from `shared/reference/hardware.md`.
+//! Nominal kinematics of the paper's two robots, from public robot descriptions (each model's
+//! source is in its doc comment).
 
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
@@ -23,7 +24,8 @@ fn at(x: f64, y: f64, z: f64) -> Isometry3<f64> {
 }
 
 /// The original KUKA KR 3 (KR C3, reach about 635 mm), from the URDF of ros-industrial
-/// kuka_experimental `kuka_kr3_support/urdf/kr3_macro.xacro` (hardware.md §1a). Zero pose:
+/// kuka_experimental `kuka_kr3_support/urdf/kr3_macro.xacro` (contributed as "KR3 (original,
+/// 2005 version)", measured from KUKA's drawings; not checked against them here). Zero pose:
 /// arm straight up ("candle").
 ///
 /// The flange frame here has z out of the flange, along the A6 axis (link 6's z; ROS's
@@ -54,8 +56,9 @@ fn dh_link(d: f64, a: f64, alpha_deg: f64) -> Isometry3<f64> {
 }
 
 /// The Mitsubishi RV-3S (RV-3SB/SD family, reach about 642 mm), from the standard DH table of
-/// 4rtur1t0/ARTE `robots/MITSUBISHI/rv-3sb/parameters.m` (hardware.md §2), θ = [q1, q2 - 90°,
-/// q3, q4, q5, q6]. At q = 0 the upper arm is vertical and the forearm horizontal.
+/// 4rtur1t0/ARTE `robots/MITSUBISHI/rv-3sb/parameters.m` (the ARTE robotics toolbox),
+/// θ = [q1, q2 - 90°, q3, q4, q5, q6]. At q = 0 the upper arm is vertical and the forearm
+/// horizontal.
 pub fn rv3s() -> Chain {
     // (d, a, alpha) per link, theta offset, limits, max speed.
     let dh = [

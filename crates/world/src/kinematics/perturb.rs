@@ -1,6 +1,15 @@
 //! The *actual* robot: the nominal chain with the small geometric errors of an uncalibrated
-//! industrial arm (hardware.md §3), so that its absolute error is of the order of a millimetre
-//! while its repeatability stays the data sheet's.
+//! industrial arm, so that its absolute error is of the order of a millimetre while its
+//! repeatability stays the data sheet's. Uncalibrated arms are of the order of 20 times less
+//! accurate than repeatable, and geometric parameter errors make most of the difference
+//! (Slamani, Nubiola and Bonev 2012, "Assessment of the positioning performance of an
+//! industrial robot", Industrial Robot 39(1): an uncalibrated ABB IRB 1600 repeatable within
+//! 0.037 mm and accurate within 0.65 mm; Klimchik et al., "Optimization of measurement
+//! configurations for geometrical calibration of industrial robot": about 90 % geometric). The
+//! presets' per-parameter magnitudes are our assumption, of the size calibration studies
+//! usually find (joint zeros 0.01-0.1°, lengths 0.05-0.5 mm, twists 0.01-0.05°; not taken from
+//! one source). Their TCP errors were computed by perturbing the RV-3S's DH
+//! table (40 robots x 200 poses over the middle half of each joint range, 100 mm tool).
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::Rng;
@@ -20,19 +29,19 @@ pub struct KinematicErrors {
 }
 
 impl KinematicErrors {
-    /// hardware.md §3 "good": TCP error RMS about 0.48 mm.
+    /// "Good": TCP error RMS about 0.48 mm.
     pub const GOOD: Self = Self {
         offset_deg: 0.02,
         length_mm: 0.1,
         twist_deg: 0.01,
     };
-    /// hardware.md §3 "default": TCP error RMS about 0.96 mm, about 20x the KR 3 repeatability.
+    /// "Default": TCP error RMS about 0.96 mm, about 20x the KR 3 repeatability.
     pub const DEFAULT: Self = Self {
         offset_deg: 0.05,
         length_mm: 0.2,
         twist_deg: 0.02,
     };
-    /// hardware.md §3 "poor": TCP error RMS about 2.2 mm.
+    /// "Poor": TCP error RMS about 2.2 mm.
     pub const POOR: Self = Self {
         offset_deg: 0.10,
         length_mm: 0.5,

@@ -10,7 +10,8 @@ fn tool(z_mm: f64) -> Isometry3<f64> {
     )
 }
 
-/// Uniform joint angles over the middle half of each range (hardware.md §3's pose set).
+/// Uniform joint angles over the middle half of each range (the pose set the presets'
+/// TCP errors were computed on).
 fn middle_half<R: Rng>(chain: &Chain, rng: &mut R) -> [f64; 6] {
     std::array::from_fn(|i| {
         let [lo, hi] = chain.joints[i].limits_rad;
@@ -21,7 +22,8 @@ fn middle_half<R: Rng>(chain: &Chain, rng: &mut R) -> [f64; 6] {
 
 #[test]
 fn kr3_candle_pose_matches_the_urdf_dimensions() {
-    // hardware.md §1a: shoulder offset 100 mm; 350 + 265 + 270 + 75 = 960 mm up.
+    // From the URDF's joint origins: shoulder offset 100 mm; base to A2 350 mm, upper arm
+    // 265 mm, forearm 45 + 225 = 270 mm, wrist to flange 75 mm: 960 mm up.
     let f = kr3().forward(&[0.0; 6], &Isometry3::identity());
     assert_relative_eq!(
         f.translation.vector,
@@ -34,8 +36,8 @@ fn kr3_candle_pose_matches_the_urdf_dimensions() {
 
 #[test]
 fn rv3s_zero_pose_matches_the_dh_table() {
-    // hardware.md §2 (derived there): at q = 0 the flange is at (450, 0, 730) mm and the wrist
-    // centre 85 mm behind it along the flange z axis, at (365, 0, 730).
+    // From the DH table: at q = 0 the wrist centre is at (95 + 270, 0, 350 + 245 + 135) =
+    // (365, 0, 730) mm and the flange 85 mm beyond it along the flange z axis, at (450, 0, 730).
     let f = rv3s().forward(&[0.0; 6], &Isometry3::identity());
     assert_relative_eq!(
         f.translation.vector,
@@ -141,7 +143,8 @@ fn uncalibrated_absolute_error_is_of_the_order_of_a_millimetre() {
         let good = absolute_error_rms(&chain, &KinematicErrors::GOOD, 1);
         let default = absolute_error_rms(&chain, &KinematicErrors::DEFAULT, 1);
         let poor = absolute_error_rms(&chain, &KinematicErrors::POOR, 1);
-        // hardware.md §3 (RV-3S, DH parameters perturbed): 0.48, 0.96 and 2.21 mm RMS. Our
+        // The presets' RMS computed on the RV-3S with only the DH parameters perturbed: 0.48,
+        // 0.96 and 2.21 mm. Our
         // errors perturb all three origin components and two twist axes, so allow some excess.
         eprintln!(
             "{}: absolute error RMS good {good:.3}, default {default:.3}, poor {poor:.3} mm",

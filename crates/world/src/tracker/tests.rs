@@ -2,7 +2,8 @@ use super::*;
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
 use otodrill_algorithms::registration::predicted_tre_rms;
 
-/// NDI 8700339's marker layout (hardware.md §4), with a drill tip 150 mm from its origin.
+/// NDI 8700339's marker layout (as on NDI's tool drawing, not checked against the `.rom`
+/// file), with a drill tip 150 mm from its origin.
 fn drill_body() -> Body {
     let m = [
         [0.0, 0.0, 0.0],

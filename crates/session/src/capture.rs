@@ -1,6 +1,6 @@
-//! Guided capture of the set-up steps that need a hand with a tracked tool (issue 5, item 8:
-//! `otodrill run` performs the registration and the drill's calibration itself when no file
-//! gives them). The workstation prompts, watches the tracker stream while the robot holds, and
+//! Guided capture of the set-up steps that need a hand with a tracked tool (`otodrill run`
+//! performs the registration and the drill's calibration itself when no file gives them). The
+//! workstation prompts, watches the tracker stream while the robot holds, and
 //! takes each measurement when it sees the hand do it:
 //!
 //! - a **pivot** ([`PivotWatch`]): over the last [`CaptureConfig::pivot_window_s`] a point of
@@ -16,8 +16,8 @@
 //!   in the divot is not a fiducial).
 //!
 //! The steps: the pointer's pivot calibration ([`pivot_pointer`]), touching the image's
-//! fiducials in order ([`touch_fiducials`], each touch after the third checked against where the
-//! registration of the others puts it), the registration ([`register_touched`]), and the drill's
+//! fiducials in any order ([`touch_fiducials`], identified by their geometry), the registration
+//! ([`register_touched`]), and the drill's
 //! calibration by the Hannover two bits ([`two_bit`]) or the Vanderbilt detent ([`detent`]).
 //! Each step has a time limit; a step that the hand does not complete is an error naming what
 //! the tracker saw.
@@ -36,6 +36,8 @@ use otodrill_devices::{MarkerId, TimeUs, TrackerFrame};
 use otodrill_formats::markups::Fiducial;
 use otodrill_geometry::frames::{Cam, Detent, Img, Pat, Pointer, Tool};
 use otodrill_geometry::{Frame, Transform};
+
+use crate::identify::identify;
 
 /// Where the frames come from: the robot held still while a person works.
 pub trait Hold {
@@ -70,9 +72,6 @@ pub struct CaptureConfig {
     pub pivot_max_residual_mm: f64,
     /// Poses in the window, at least.
     pub pivot_min_poses: usize,
-    /// A touched fiducial may lie this far from where the registration of the fiducials
-    /// touched before puts it, mm (a wrong sphere is tens of millimetres off).
-    pub order_tolerance_mm: f64,
     /// Each step's time limit, s.
     pub timeout_s: f64,
 }
@@ -90,7 +89,6 @@ impl Default for CaptureConfig {
             pivot_max_rms_mm: 0.8,
             pivot_max_residual_mm: 1.5,
             pivot_min_poses: 30,
-            order_tolerance_mm: 5.0,
             timeout_s: 300.0,
         }
     }
@@ -117,6 +115,8 @@ pub enum CaptureError {
     NoDetent,
     #[error("{0}")]
     Link(String),
+    #[error("the touched fiducials: {0}")]
+    Identify(#[from] crate::identify::IdentifyError),
 }
 
 /// The tracker's names of the bodies the steps watch.
@@ -339,6 +339,43 @@ fn watch<T>(
     }
 }
 
+/// The hand-held tools must have left the tracker's view this long before the robot moves, s.
+pub const CLEAR_S: f64 = 0.5;
+
+/// Prompts to put the hand-held tools away and holds until no frame has seen any of `tools`
+/// for [`CLEAR_S`] (the robot is about to move; a tool in the hand near it must not be).
+pub fn hands_clear(
+    h: &mut dyn Hold,
+    tools: &[MarkerId],
+    cfg: &CaptureConfig,
+    say: &mut dyn FnMut(&str),
+) -> Result<(), CaptureError> {
+    if tools.is_empty() {
+        return Ok(());
+    }
+    let names: Vec<&str> = tools.iter().map(|t| t.0.as_str()).collect();
+    say(&format!(
+        "put the {} away: the robot is about to move",
+        names.join(" and ")
+    ));
+    let in_view = |f: &TrackerFrame| tools.iter().any(|t| f.pose::<Cam>(t).is_some());
+    let mut clear_since: Option<f64> = None;
+    let step = "putting the hand-held tools away";
+    watch(h, cfg, step, ("none of them", &|f| !in_view(f)), |f| {
+        let t = f.measured_at.as_secs_f64();
+        match in_view(f) {
+            true => clear_since = None,
+            false => {
+                let since = *clear_since.get_or_insert(t);
+                if t - since >= CLEAR_S {
+                    return Some(());
+                }
+            }
+        }
+        None
+    })
+}
+
 /// The pointer's pivot calibration.
 #[derive(Debug, Clone)]
 pub struct PointerTip {
@@ -430,29 +467,11 @@ fn rest_on<R: Frame>(
     })
 }
 
-/// Where the fiducials touched so far put fiducial `next` in the patient's frame (None with
-/// fewer than three, or three in a line).
-fn expected(fids: &[Fiducial], touched: &[Point3<f64>], next: &Fiducial) -> Option<Point3<f64>> {
-    if touched.len() < 3 {
-        return None;
-    }
-    let img: Vec<Point3<f64>> = fids[..touched.len()]
-        .iter()
-        .map(|f| f.position_lps_mm)
-        .collect();
-    let reg = register::<Img, Pat>(&img, touched, None).ok()?;
-    Some(
-        reg.fixed_t_moving
-            .inverse()
-            .transform_point(&next.position_lps_mm),
-    )
-}
-
-/// Prompts for each fiducial (image coordinates, LPS) in turn and takes the pointer's rest on
-/// it (its `point` in the patient's frame). The first rest must leave the divot, each later
-/// one the fiducial before; from the fourth on, a rest farther than
-/// [`CaptureConfig::order_tolerance_mm`] from where the others put it is refused (a wrong
-/// sphere) and the prompt repeats.
+/// Prompts for the fiducials (image coordinates, LPS), touched in any order, and takes the
+/// pointer's rest on each (its `point` in the patient's frame). The first rest must leave the
+/// divot, each later one the rest before; a rest within [`CaptureConfig::away_mm`] of one taken
+/// already is the same fiducial again and is refused. Once all are in, their geometry tells
+/// which is which ([`crate::identify`]); the rests come back in the image's order.
 pub fn touch_fiducials(
     h: &mut dyn Hold,
     b: &Bodies,
@@ -461,36 +480,61 @@ pub fn touch_fiducials(
     cfg: &CaptureConfig,
     say: &mut dyn FnMut(&str),
 ) -> Result<Vec<Rest>, CaptureError> {
+    let labels: Vec<&str> = fids.iter().map(|f| f.label.as_str()).collect();
+    say(&format!(
+        "touch each of the {} fiducials ({}) with the pointer, in any order, and hold it still",
+        fids.len(),
+        labels.join(", ")
+    ));
     let mut touched: Vec<Rest> = Vec::new();
     let mut leave = Some(tip.divot_cam);
-    while let Some(next) = fids.get(touched.len()) {
+    while touched.len() < fids.len() {
         let k = touched.len() + 1;
-        say(&format!(
-            "touch fiducial {} ({k} of {}) with the pointer and hold it still",
-            next.label,
-            fids.len()
-        ));
-        let step = format!("touching fiducial {}", next.label);
+        let step = format!("touching fiducial {k} of {}", fids.len());
         let rest = rest_on::<Pat>(h, b, &b.patient, tip, leave, cfg, &step)?;
         leave = Some(rest.at_cam);
-        let points: Vec<Point3<f64>> = touched.iter().map(|r| r.point).collect();
-        if let Some(e) = expected(fids, &points, next) {
-            let off = (rest.point - e).norm();
-            if off > cfg.order_tolerance_mm {
-                say(&format!(
-                    "refused: the pointer rested {off:.1} mm from where {} should be",
-                    next.label
-                ));
-                continue;
-            }
+        if let Some(again) = touched
+            .iter()
+            .position(|r| (r.point - rest.point).norm() <= cfg.away_mm)
+        {
+            say(&format!(
+                "refused: that is the fiducial touched {} again",
+                ordinal(again + 1)
+            ));
+            continue;
         }
         say(&format!(
-            "{}: {} frames, scatter {:.2} mm",
-            next.label, rest.samples, rest.scatter_rms_mm
+            "fiducial {k} of {}: {} frames, scatter {:.2} mm",
+            fids.len(),
+            rest.samples,
+            rest.scatter_rms_mm
         ));
         touched.push(rest);
     }
-    Ok(touched)
+    let img: Vec<Point3<f64>> = fids.iter().map(|f| f.position_lps_mm).collect();
+    let points: Vec<Point3<f64>> = touched.iter().map(|r| r.point).collect();
+    let a = identify(&img, &points)?;
+    let named: Vec<&str> = a.image_index.iter().map(|&i| labels[i]).collect();
+    say(&format!(
+        "identified by their geometry: {} (FRE {:.2} mm, the next assignment's {:.2} mm)",
+        named.join(", "),
+        a.fre_mm,
+        a.second_fre_mm
+    ));
+    let mut in_image_order = touched.clone();
+    for (k, &i) in a.image_index.iter().enumerate() {
+        in_image_order[i] = touched[k];
+    }
+    Ok(in_image_order)
+}
+
+fn ordinal(k: usize) -> String {
+    match k {
+        1 => "first".into(),
+        2 => "second".into(),
+        3 => "third".into(),
+        k => format!("{k}th"),
+    }
 }
 
 /// The registration of touched fiducials with its predicted TRE at the targets.
@@ -577,7 +621,7 @@ pub fn detent(
     b: &Bodies,
     cfg: &CaptureConfig,
     say: &mut dyn FnMut(&str),
-) -> Result<DetentResult, CaptureError> {
+) -> Result<Detented, CaptureError> {
     let Some(det) = &b.detent else {
         return Err(CaptureError::NoDetent);
     };
@@ -608,7 +652,22 @@ pub fn detent(
         first_point = Some(p.result.pivot_in_tracker_mm);
         sessions.push(p.samples);
     }
-    Ok(cal::detent(&sessions[0], &sessions[1])?)
+    let rotations = sessions[0]
+        .iter()
+        .map(|(tool, det)| (tool.inverse() * *det).rotation())
+        .collect();
+    Ok(Detented {
+        result: cal::detent(&sessions[0], &sessions[1])?,
+        rotations,
+    })
+}
+
+/// The detent calibration with the detent's orientations relative to the drill during the tip
+/// pivot (they set the pivot's dilution in the prediction).
+#[derive(Debug, Clone)]
+pub struct Detented {
+    pub result: DetentResult,
+    pub rotations: Vec<nalgebra::UnitQuaternion<f64>>,
 }
 
 #[cfg(test)]

@@ -1,4 +1,4 @@
-//! Prediction before drilling (beyond the paper; issue 6, item 5): for each planned trajectory
+//! Prediction before drilling (beyond the paper): for each planned trajectory
 //! the predicted distribution of the target error and its 99.9% radius, from what the
 //! workstation itself measured before the first hole, never from the simulator's
 //! configuration. The model is [`otodrill_algorithms::prediction`]: independent zero-mean
@@ -24,11 +24,8 @@ use otodrill_algorithms::kalman::FusionConfig;
 use otodrill_algorithms::kalman::noise::VALUE_RATIO;
 use otodrill_algorithms::prediction::{self as model, PredictionError, TargetError};
 use otodrill_algorithms::registration::fle_from_fre;
-use otodrill_formats::system::TrackerKind;
-use otodrill_world::world::DRILL_LENGTH_MM;
 
-use crate::lateral::Preparation;
-use crate::procedures::{DETENT_POSES, DETENT_TILT_DEG, LONG_BIT_MM, SHORT_BIT_MM, orientations};
+use crate::setup::{DrillCalibration, SetupPlan, SetupResult};
 
 /// The confidence of the predicted radii (the paper's 99.9%).
 pub const CONFIDENCE: f64 = 0.999;
@@ -37,8 +34,7 @@ pub const CONFIDENCE: f64 = 0.999;
 #[derive(Debug, Clone, PartialEq)]
 pub enum CalibrationEvidence {
     /// A pivot of the detent marker about the drill tip (Vanderbilt): the fit's residual RMS
-    /// (`DetentResult::tip_rms_mm`, which is `Preparation::tool_calibration_rms_mm` for an
-    /// NDI tracker) and the detent's rotations relative to the tool during it.
+    /// (`DetentResult::tip_rms_mm`) and the detent's rotations relative to the tool during it.
     Pivot {
         residual_rms_mm: f64,
         rotations: Vec<UnitQuaternion<f64>>,
@@ -53,19 +49,36 @@ pub enum CalibrationEvidence {
     },
 }
 
+/// The detent's orientations assumed for a calibration read from a file (which does not keep
+/// them): 20 poses tilted up to 25° about two axes and turned about the shaft, the spread the
+/// guided step asks for.
+pub fn nominal_pivot_rotations() -> Vec<UnitQuaternion<f64>> {
+    (0..20)
+        .map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / 20.0;
+            let t = 25f64.to_radians() * (0.5 + 0.5 * ((k % 3) as f64) / 2.0);
+            UnitQuaternion::from_euler_angles(t * a.cos(), t * a.sin(), a)
+        })
+        .collect()
+}
+
 impl CalibrationEvidence {
-    /// The evidence of the site's method (two-bit with an ART tracker, detent with an NDI
-    /// one, as `lateral::calibrate` chooses), with the procedure's own poses and lengths.
-    pub fn for_site(tracker: TrackerKind, prep: &Preparation) -> Self {
-        match tracker {
-            TrackerKind::Dtrack => Self::TwoBit {
-                short_bit_mm: SHORT_BIT_MM,
-                long_bit_mm: LONG_BIT_MM,
-                drill_mm: DRILL_LENGTH_MM,
+    /// The evidence of the set-up's drill calibration: the bits' lengths, or the tip pivot's
+    /// residual with the detent's orientations (nominal ones when the calibration came from a
+    /// file).
+    pub fn of(plan: &SetupPlan, result: &SetupResult) -> Self {
+        match plan.drill {
+            DrillCalibration::TwoBit(l) => Self::TwoBit {
+                short_bit_mm: l.short_bit_mm,
+                long_bit_mm: l.long_bit_mm,
+                drill_mm: l.drill_mm,
             },
-            TrackerKind::Ndi => Self::Pivot {
-                residual_rms_mm: prep.tool_calibration_rms_mm,
-                rotations: orientations(&UnitQuaternion::identity(), DETENT_POSES, DETENT_TILT_DEG),
+            DrillCalibration::Detent => Self::Pivot {
+                residual_rms_mm: result.drill.gated_residual_mm(),
+                rotations: match result.detent_rotations.is_empty() {
+                    true => nominal_pivot_rotations(),
+                    false => result.detent_rotations.clone(),
+                },
             },
         }
     }
@@ -89,23 +102,31 @@ impl CalibrationEvidence {
 /// What the workstation measured before drilling, the prediction's only inputs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Measured {
-    /// The registration's FRE (3-D RMS over the fiducials), `Preparation::fre_mm`.
+    /// The registration's FRE (3-D RMS over the fiducials), as the registration reports it.
     pub fre_mm: f64,
     pub calibration: CalibrationEvidence,
     /// Per-axis variance of the optical TCP in a static recording, mm²: the R that
-    /// `virtual_time::measure_fusion_noise` measured, `FusionConfig::translation.optical_var`.
+    /// static recording measured, `FusionConfig::translation.optical_var`.
     pub jitter_var_mm2: Vector3<f64>,
     /// The loop's lateral (2-D RMS) tracking error measured in a dry run, if one was made.
     pub control_lateral_rms_mm: Option<f64>,
 }
 
 impl Measured {
-    /// From the preparation, the tracker's kind (for the calibration method) and the fusion's
-    /// configuration (for the static recording's noise); no dry run.
-    pub fn new(prep: &Preparation, tracker: TrackerKind, fusion: &FusionConfig) -> Self {
+    /// From the set-up: the registration's FRE, the drill calibration's evidence and the static
+    /// recording's noise; no dry run.
+    pub fn of(plan: &SetupPlan, result: &SetupResult) -> Self {
+        Self::new(
+            result.registration.fre_rms_mm,
+            CalibrationEvidence::of(plan, result),
+            &result.statics.fusion,
+        )
+    }
+
+    pub fn new(fre_mm: f64, calibration: CalibrationEvidence, fusion: &FusionConfig) -> Self {
         Self {
-            fre_mm: prep.fre_mm,
-            calibration: CalibrationEvidence::for_site(tracker, prep),
+            fre_mm,
+            calibration,
             jitter_var_mm2: fusion.translation.optical_var,
             control_lateral_rms_mm: None,
         }
@@ -203,13 +224,22 @@ mod tests {
     use super::*;
     use otodrill_algorithms::kalman::ChannelNoise;
 
-    fn prep(fre_mm: f64, tool_rms_mm: f64) -> Preparation {
-        Preparation {
-            fre_mm,
-            predicted_tre_mm: 0.0,
-            tool_calibration_rms_mm: tool_rms_mm,
-            hand_eye_residual_mm: 0.0,
-            tcp_error_mm: 0.0,
+    const SHORT_BIT_MM: f64 = 40.0;
+    const LONG_BIT_MM: f64 = 55.0;
+    const DRILL_LENGTH_MM: f64 = 60.0;
+
+    fn pivot(tool_rms_mm: f64) -> CalibrationEvidence {
+        CalibrationEvidence::Pivot {
+            residual_rms_mm: tool_rms_mm,
+            rotations: nominal_pivot_rotations(),
+        }
+    }
+
+    fn two_bit() -> CalibrationEvidence {
+        CalibrationEvidence::TwoBit {
+            short_bit_mm: SHORT_BIT_MM,
+            long_bit_mm: LONG_BIT_MM,
+            drill_mm: DRILL_LENGTH_MM,
         }
     }
 
@@ -233,10 +263,9 @@ mod tests {
 
     #[test]
     fn terms_add_and_radii_follow() {
-        let p = prep(0.2, 0.1);
         let m = Measured {
             control_lateral_rms_mm: Some(0.05),
-            ..Measured::new(&p, TrackerKind::Ndi, &fusion(0.004))
+            ..Measured::new(0.2, pivot(0.1), &fusion(0.004))
         };
         let lines = [
             (Point3::new(30.0, 20.0, 0.0), Point3::new(30.0, 20.0, -37.0)),
@@ -261,7 +290,7 @@ mod tests {
             );
         }
         // The same measurements on the two-bit site: its tip error comes from the FLE.
-        let two_bit = Measured::new(&p, TrackerKind::Dtrack, &fusion(0.004));
+        let two_bit = Measured::new(0.2, two_bit(), &fusion(0.004));
         let fle = fle_from_fre(0.2, 5).unwrap();
         let t = predict_targets(&two_bit, &spheres(), &lines[..1]).unwrap()[0];
         let expected =
@@ -271,7 +300,7 @@ mod tests {
 
     #[test]
     fn bad_inputs_are_refused() {
-        let m = Measured::new(&prep(0.2, 0.1), TrackerKind::Ndi, &fusion(0.004));
+        let m = Measured::new(0.2, pivot(0.1), &fusion(0.004));
         let same = [(Point3::origin(), Point3::origin())];
         assert!(predict_targets(&m, &spheres(), &same).is_err());
         assert!(predict_targets(&m, &spheres()[..2], &[]).is_err());
