@@ -167,7 +167,7 @@ pub struct WrittenFusionFigure {
 /// Why the figure could not be made.
 #[derive(Debug, thiserror::Error)]
 pub enum FusionFigureError {
-    #[error("the world: {0}")]
+    #[error("the world")]
     World(#[from] otodrill_world::world::WorldError),
     #[error("the static recording gave no optical samples to measure the noise from")]
     Noise,

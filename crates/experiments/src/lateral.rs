@@ -140,15 +140,15 @@ pub struct LateralResult {
 /// Why the experiment could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum ExperimentError {
-    #[error("the set-up: {0}")]
+    #[error("the set-up")]
     Setup(#[from] otodrill_session::setup::SetupError),
-    #[error("the devices: {0}")]
+    #[error("the devices")]
     Station(#[from] otodrill_session::station::StationError),
-    #[error("the loop: {0}")]
+    #[error("the loop")]
     Drill(#[from] otodrill_session::drill::DrillError),
     #[error(transparent)]
     Roles(#[from] otodrill_session::roles::MissingRole),
-    #[error("the world: {0}")]
+    #[error("the world")]
     World(#[from] otodrill_world::world::WorldError),
     #[error("no phantom is mounted in the world")]
     NoPhantom,
@@ -156,9 +156,9 @@ pub enum ExperimentError {
     Channel,
     #[error("the recording: {0}")]
     Record(String),
-    #[error("the prediction: {0}")]
+    #[error("the prediction")]
     Prediction(#[from] otodrill_algorithms::prediction::PredictionError),
-    #[error("the devices on loopback: {0}")]
+    #[error("the devices on loopback")]
     Loopback(#[from] LoopbackError),
 }
 

@@ -165,7 +165,7 @@ fn a_sphere_touched_twice_is_refused_and_the_others_still_register() {
     let mut say = |s: &str| said.push(s.to_string());
     let tip = capture::pivot_pointer(&mut st, &b, &c, &mut say).unwrap();
     let fids = fiducials(&block.spheres);
-    let touched = capture::touch_fiducials(&mut st, &b, &tip, &fids, &c, &mut say).unwrap();
+    let (touched, _) = capture::touch_fiducials(&mut st, &b, &tip, &fids, &c, &mut say).unwrap();
     let refused: Vec<&String> = said.iter().filter(|s| s.starts_with("refused")).collect();
     assert_eq!(refused.len(), 1, "{said:#?}");
     assert!(refused[0].contains("second"), "{}", refused[0]);

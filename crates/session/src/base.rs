@@ -33,8 +33,8 @@ pub const REST_TIMEOUT_US: i64 = 3_000_000;
 /// Why the base's calibration failed.
 #[derive(Debug, thiserror::Error)]
 pub enum BaseError {
-    #[error("at orientation {pose} of the robot base's calibration: {source}")]
-    Devices { pose: usize, source: StationError },
+    #[error("at orientation {pose} of the robot base's calibration: {cause}")]
+    Devices { pose: usize, cause: StationError },
     #[error(
         "at orientation {pose} of the robot base's calibration the tracker saw the drill ({drill}) \
          and the robot base ({base}) together in none of {frames} frames"
@@ -45,7 +45,7 @@ pub enum BaseError {
         base: String,
         frames: usize,
     },
-    #[error("the robot base's hand-eye calibration: {0}")]
+    #[error("the robot base's hand-eye calibration")]
     Solve(#[from] cal::CalibrationError),
     #[error("the hand-eye solver gave no rob_T_base")]
     NoBase,
@@ -121,7 +121,7 @@ pub fn calibrate(
     let mut samples = Samples::default();
     let mut at = UnitQuaternion::identity();
     for (pose, turn) in TURNS_RAD.iter().enumerate() {
-        let devices = |source| BaseError::Devices { pose, source };
+        let devices = |cause| BaseError::Devices { pose, cause };
         let goal = UnitQuaternion::from_scaled_axis(Vector3::from(*turn));
         turn_to(st, &mut at, goal, limits).map_err(devices)?;
         let rest = st
@@ -136,10 +136,10 @@ pub fn calibrate(
             });
         }
     }
-    turn_to(st, &mut at, UnitQuaternion::identity(), limits).map_err(|source| {
+    turn_to(st, &mut at, UnitQuaternion::identity(), limits).map_err(|cause| {
         BaseError::Devices {
             pose: TURNS_RAD.len(),
-            source,
+            cause,
         }
     })?;
     let result = cal::hand_eye(&samples.robot, &samples.tool, Some(&samples.base), options)?;

@@ -107,15 +107,15 @@ pub enum CaptureError {
         seen: usize,
         needs: String,
     },
-    #[error("calibration: {0}")]
+    #[error("calibration")]
     Calibration(#[from] CalibrationError),
-    #[error("registration: {0}")]
+    #[error("registration")]
     Registration(#[from] RegistrationError),
     #[error("the detent calibration needs a tool with role \"detent\" in the system file")]
     NoDetent,
     #[error("{0}")]
     Link(String),
-    #[error("the touched fiducials: {0}")]
+    #[error("the touched fiducials")]
     Identify(#[from] crate::identify::IdentifyError),
 }
 
@@ -471,7 +471,8 @@ fn rest_on<R: Frame>(
 /// pointer's rest on each (its `point` in the patient's frame). The first rest must leave the
 /// divot, each later one the rest before; a rest within [`CaptureConfig::away_mm`] of one taken
 /// already is the same fiducial again and is refused. Once all are in, their geometry tells
-/// which is which ([`crate::identify`]); the rests come back in the image's order.
+/// which is which ([`crate::identify`]); the rests come back in the image's order, with where
+/// the pointer rested last (what the next step must see it leave).
 pub fn touch_fiducials(
     h: &mut dyn Hold,
     b: &Bodies,
@@ -479,7 +480,7 @@ pub fn touch_fiducials(
     fids: &[Fiducial],
     cfg: &CaptureConfig,
     say: &mut dyn FnMut(&str),
-) -> Result<Vec<Rest>, CaptureError> {
+) -> Result<(Vec<Rest>, Point3<f64>), CaptureError> {
     let labels: Vec<&str> = fids.iter().map(|f| f.label.as_str()).collect();
     say(&format!(
         "touch each of the {} fiducials ({}) with the pointer, in any order, and hold it still",
@@ -525,7 +526,7 @@ pub fn touch_fiducials(
     for (k, &i) in a.image_index.iter().enumerate() {
         in_image_order[i] = touched[k];
     }
-    Ok(in_image_order)
+    Ok((in_image_order, leave.unwrap_or(tip.divot_cam)))
 }
 
 fn ordinal(k: usize) -> String {

@@ -23,9 +23,9 @@ pub enum DrillError {
     NoRoll { drill: String, patient: String },
     #[error("the hand-eye calibration gives no rob_T_base")]
     NoBase,
-    #[error("the gates: {0}")]
+    #[error("the gates")]
     Gate(#[from] Refused),
-    #[error("the loop's limits: {0}")]
+    #[error("the loop's limits")]
     Limits(#[from] BadLimit),
 }
 

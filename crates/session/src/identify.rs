@@ -29,7 +29,7 @@ pub enum IdentifyError {
          more); touch them in the image's order instead"
     )]
     Ambiguous { best_mm: f64, second_mm: f64 },
-    #[error("registration: {0}")]
+    #[error("registration")]
     Registration(#[from] RegistrationError),
 }
 

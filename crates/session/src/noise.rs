@@ -17,7 +17,7 @@ pub const STATIC_US: i64 = 2_000_000;
 /// Why the static recording gave no noise.
 #[derive(Debug, thiserror::Error)]
 pub enum NoiseError {
-    #[error("the static recording: {0}")]
+    #[error("the static recording")]
     Devices(#[from] StationError),
     #[error(
         "the tracker saw the drill ({drill}) and the robot base ({base}) together in fewer than \

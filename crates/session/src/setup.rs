@@ -251,8 +251,9 @@ pub fn run(
             }
             let b = bodies(&plan.roles, "registration")?;
             let fids = &plan.fiducials;
-            let touched = capture::touch_fiducials(st, &b, tip, fids, &plan.capture, say)?;
-            last = touched.iter().map(|r| r.at_cam).next_back().or(last);
+            let (touched, left_at) =
+                capture::touch_fiducials(st, &b, tip, fids, &plan.capture, say)?;
+            last = Some(left_at);
             let r = capture::register_touched(fids, &touched, &plan.targets_img)?;
             say(&format!(
                 "registered: FRE {:.2} mm, largest predicted TRE at the targets {:.2} mm",

@@ -89,3 +89,88 @@ impl Observer for Both<'_> {
         self.1.after_cycle(t, out);
     }
 }
+
+/// What was drilled along one planned channel, from the burr's true path (block frame).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Drilled {
+    pub trajectory: String,
+    /// The deepest cut's distance from the planned target, mm.
+    pub target_error_mm: f64,
+    /// The planned target's distance from the drilled axis (the line through the cuts), mm.
+    pub axis_error_mm: f64,
+    /// The cuts' largest distance from the planned line, mm.
+    pub max_lateral_deviation_mm: f64,
+    /// The deepest cut's depth beyond the target, mm (negative: short of it).
+    pub max_depth_beyond_target_mm: f64,
+}
+
+/// A cut belongs to the planned channel nearest to it, within this distance of its line, mm.
+pub const CHANNEL_CAPTURE_MM: f64 = 3.0;
+
+/// The channels of `block` that the cuts of `record` drilled, each measured against its plan.
+pub fn drilled(
+    block: &otodrill_world::phantom::Block,
+    record: &otodrill_world::drill::CutRecord,
+) -> Vec<Drilled> {
+    let off_line = |c: &otodrill_world::phantom::PlannedChannel, p: &Point3<f64>| {
+        let dir = (c.target - c.entry).normalize();
+        let v = p - c.entry;
+        ((v - dir * v.dot(&dir)).norm(), v.dot(&dir))
+    };
+    let mut out = Vec::new();
+    for (k, c) in block.channels.iter().enumerate() {
+        let tips: Vec<Point3<f64>> = record
+            .cuts
+            .iter()
+            .map(|cut| cut.tip)
+            .filter(|p| {
+                let nearest = block
+                    .channels
+                    .iter()
+                    .enumerate()
+                    .map(|(j, o)| (j, off_line(o, p).0))
+                    .min_by(|a, b| a.1.total_cmp(&b.1));
+                matches!(nearest, Some((j, d)) if j == k && d <= CHANNEL_CAPTURE_MM)
+            })
+            .collect();
+        let Some(deepest) = tips
+            .iter()
+            .max_by(|a, b| off_line(c, a).1.total_cmp(&off_line(c, b).1))
+        else {
+            continue;
+        };
+        let length = (c.target - c.entry).norm();
+        let lateral = tips.iter().map(|p| off_line(c, p).0).fold(0.0, f64::max);
+        out.push(Drilled {
+            trajectory: c.name.clone(),
+            target_error_mm: (deepest - c.target).norm(),
+            axis_error_mm: axis_distance(&tips, &c.target),
+            max_lateral_deviation_mm: lateral,
+            max_depth_beyond_target_mm: off_line(c, deepest).1 - length,
+        });
+    }
+    out
+}
+
+/// The distance of `p` from the least-squares line through `points` (its principal axis).
+fn axis_distance(points: &[Point3<f64>], p: &Point3<f64>) -> f64 {
+    let n = points.len() as f64;
+    let mean = points
+        .iter()
+        .map(|q| q.coords)
+        .sum::<nalgebra::Vector3<f64>>()
+        / n;
+    let scatter = points.iter().fold(nalgebra::Matrix3::zeros(), |m, q| {
+        let d = q.coords - mean;
+        m + d * d.transpose()
+    });
+    let eig = scatter.symmetric_eigen();
+    let (k, _) =
+        eig.eigenvalues.iter().enumerate().fold(
+            (0, f64::MIN),
+            |b, (i, v)| if *v > b.1 { (i, *v) } else { b },
+        );
+    let dir = eig.eigenvectors.column(k).into_owned();
+    let v = p.coords - mean;
+    (v - dir * v.dot(&dir)).norm()
+}

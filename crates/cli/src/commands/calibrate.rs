@@ -12,6 +12,7 @@ use otodrill_algorithms::calibration::{
     self as cal, BitLengths, HandEyeMethod, HandEyeOptions, pair_by_time,
 };
 use otodrill_formats::poses::{TimedPose, read_poses};
+use otodrill_formats::setup::SCHEMA_VERSION;
 use otodrill_geometry::frames::{Base, Cam, Detent, Ee, Pointer, Rob, Tool};
 use otodrill_geometry::{Frame, Transform, Vector3};
 use serde_json::json;
@@ -229,6 +230,7 @@ fn pivot(a: PivotArgs) -> anyhow::Result<()> {
     let poses: Vec<Transform<Cam, Tool>> = typed(&read(&a.poses)?);
     let r = cal::pivot(&poses).context("pivot calibration")?;
     output::print(&json!({
+        "schema_version": SCHEMA_VERSION,
         "tip_in_tool_mm": v3(&r.tip_in_tool_mm),
         "pivot_in_tracker_mm": v3(&r.pivot_in_tracker_mm),
         "rms_mm": r.rms_mm,
@@ -270,6 +272,7 @@ fn hand_eye(a: HandEyeArgs) -> anyhow::Result<()> {
     let r = cal::hand_eye(&robot, &tracker, base_marker.as_deref(), &options)
         .context("hand-eye calibration")?;
     let mut out = json!({
+        "schema_version": SCHEMA_VERSION,
         "ee_T_tool": matrix_json(&r.ee_t_tool),
         "cam_T_base": matrix_json(&r.cam_t_base),
         "rotation_residual_deg": r.rotation_residual_deg,
@@ -300,6 +303,7 @@ fn two_bit(a: TwoBitArgs) -> anyhow::Result<()> {
     let r = cal::two_bit(&s.point_in_tool_mm, &l.point_in_tool_mm, &lengths)
         .context("two-bit calibration")?;
     output::print(&json!({
+        "schema_version": SCHEMA_VERSION,
         "tool_T_tcp": matrix_json(&r.tool_t_tcp),
         "tcp_in_tool_mm": v3(&r.tip_in_tool_mm),
         "axis_in_tool": v3(&r.axis_in_tool),
@@ -319,6 +323,7 @@ fn detent(a: DetentArgs) -> anyhow::Result<()> {
         read_pair(&a.shaft_tool, &a.shaft_marker, a.max_dt_ms)?;
     let r = cal::detent(&tip, &shaft).context("detent calibration")?;
     output::print(&json!({
+        "schema_version": SCHEMA_VERSION,
         "tool_T_tcp": matrix_json(&r.tool_t_tcp),
         "tip_in_tool_mm": v3(&r.tip_in_tool_mm),
         "shaft_point_in_tool_mm": v3(&r.shaft_point_in_tool_mm),

@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use otodrill_algorithms::registration::{fle_from_fre, predicted_tre_rms, register};
+use otodrill_formats::setup::SCHEMA_VERSION;
 use otodrill_geometry::frames::Marker;
 use serde_json::json;
 
@@ -51,6 +52,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .map(|t| predicted_tre_rms(&moving, fle, t))
         .collect::<Result<_, _>>()?;
     output::print(&json!({
+        "schema_version": SCHEMA_VERSION,
         "matrix": output::matrix_json(&reg.fixed_t_moving),
         "fre_rms_mm": reg.fre_rms_mm,
         "residuals_mm": reg.residuals_mm,

@@ -13,6 +13,11 @@
 //! has a `detent` tool (Vanderbilt), else the balls of the two calibration bits of
 //! `--bit-lengths-mm` touched (Hannover). Without `--phantom` the assistant works on the
 //! lateral block. The timeline is printed to stderr at the start, one act a line.
+//!
+//! When it ends (`--duration-s`, Ctrl-C or SIGTERM) it prints on stdout the true errors of
+//! what was drilled into the phantom, from the burr's path through the material:
+//! `{"channels": [{"trajectory", "target_error_mm", "axis_error_mm",
+//! "max_lateral_deviation_mm", "max_depth_beyond_target_mm"}]}`.
 
 use std::net::{SocketAddr, ToSocketAddrs};
 use std::sync::Arc;
@@ -29,6 +34,7 @@ use otodrill_sim::dtrack::{DtrackSim, DtrackSimConfig};
 use otodrill_sim::melfa::{MelfaSim, MelfaSimConfig};
 use otodrill_sim::ndi::{NdiDevice, NdiDeviceConfig, NdiSim};
 use otodrill_sim::rsi::{RsiSim, RsiSimConfig};
+use otodrill_sim::truth::drilled;
 use otodrill_world::assistant::{Assistant, DrillCalibration};
 use otodrill_world::phantom::{Block, absolute_block_from, lateral_block_from};
 use otodrill_world::seam::SharedWorld;
@@ -186,18 +192,28 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let world = SharedWorld::new(world(&cfg, &a)?);
     let d = a.duration_s.map(Duration::from_secs_f64);
     let stop = Arc::new(AtomicBool::new(false));
+    // Ctrl-C or SIGTERM ends the simulators as the duration would, so the report is printed.
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone()).context("installing the signal handlers")?;
+    }
     let robot = robot(&cfg, world.clone(), &a.robot, stop.clone(), d)?;
     let ids: Vec<MarkerId> = cfg.tools.iter().map(|t| MarkerId(t.name.clone())).collect();
     let rate = cfg.tracker.rate_hz;
     match cfg.tracker.kind {
         TrackerKind::Dtrack => {
-            let mut sim =
-                DtrackSim::new(&a.tracker, DtrackSimConfig::new(ids, rate), Box::new(world))?;
+            let mut sim = DtrackSim::new(
+                &a.tracker,
+                DtrackSimConfig::new(ids, rate),
+                Box::new(world.clone()),
+            )?;
             println!("tracker {}", sim.target());
             sim.run(&stop, d)?;
         }
         TrackerKind::Ndi => {
-            let device = NdiDevice::new(NdiDeviceConfig::split(&ids, 0, rate), Box::new(world));
+            let device = NdiDevice::new(
+                NdiDeviceConfig::split(&ids, 0, rate),
+                Box::new(world.clone()),
+            );
             let mut sim = NdiSim::tcp(&a.tracker, device)
                 .with_context(|| format!("listen on {}", a.tracker))?;
             println!("tracker {}", sim.address());
@@ -207,5 +223,27 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     stop.store(true, Ordering::Relaxed);
     robot
         .join()
-        .map_err(|_| anyhow::anyhow!("the robot simulator panicked"))
+        .map_err(|_| anyhow::anyhow!("the robot simulator panicked"))?;
+    print_drilled(&world)
+}
+
+/// The true errors of what was drilled into the mounted phantom, one line of JSON on stdout.
+fn print_drilled(world: &SharedWorld) -> anyhow::Result<()> {
+    let w = world.lock();
+    let channels: Vec<serde_json::Value> = w
+        .phantom()
+        .map(|m| drilled(&m.block, &m.cuts))
+        .unwrap_or_default()
+        .iter()
+        .map(|d| {
+            serde_json::json!({
+                "trajectory": d.trajectory,
+                "target_error_mm": d.target_error_mm,
+                "axis_error_mm": d.axis_error_mm,
+                "max_lateral_deviation_mm": d.max_lateral_deviation_mm,
+                "max_depth_beyond_target_mm": d.max_depth_beyond_target_mm,
+            })
+        })
+        .collect();
+    crate::output::print(&serde_json::json!({ "channels": channels }))
 }

@@ -16,6 +16,7 @@
 mod bx;
 mod command;
 mod reply;
+mod rom;
 mod session;
 mod status;
 mod tx;
@@ -26,6 +27,7 @@ pub use command::{
     StopBits, command_len, decode_command, encode_command,
 };
 pub use reply::{ErrorCode, HandleInfo, Reply, decode_reply, encode_reply, reply_len};
+pub use rom::{MAX_MARKERS, ROM_LEN, RomError, decode_rom, encode_rom};
 pub use session::{HandleState, Mode, Session, Transition};
 pub use status::{
     HandleRecord, PortStatus, SystemStatus, ToolReport, ToolTransform, TrackingReply,

@@ -3,9 +3,11 @@
 //! device's `ERRORxx`. [`super::sim`] moves its bytes over TCP or a pty.
 //!
 //! Tools: *wired* tools are plugged at power-up at fixed port handles (0A, 0B, ...) and need
-//! PINIT/PENA; *passive* tools get a handle from PHRQ and their ROM image through PVWR. The
-//! simulator accepts any ROM bytes and maps the n-th ROM-loaded handle to the n-th passive tool
-//! of its list. Poses come from the [`TrackerTruth`] (by [`MarkerId`]); the frame number is the
+//! PINIT/PENA; *passive* tools get a handle from PHRQ and their ROM image through PVWR. At PINIT
+//! the simulator identifies a passive tool by what was uploaded: an image in NDI's
+//! tool-definition layout whose markers match one passive tool's geometry (the same distances
+//! between its markers, within [`GEOMETRY_TOLERANCE_MM`]) is that tool; any other bytes take
+//! the next passive tool of its list not yet taken. Poses come from the [`TrackerTruth`] (by [`MarkerId`]); the frame number is the
 //! device's own clock, `floor(now * rate_hz)`.
 
 use nalgebra::Isometry3;
@@ -25,8 +27,35 @@ pub struct NdiDeviceConfig {
     pub rate_hz: f64,
     /// Wired tools plugged at power-up: port handle and the truth's marker.
     pub wired: Vec<(u8, MarkerId)>,
-    /// Passive tools, served in order to the handles whose ROM images are written.
+    /// Passive tools, in the order they are served to handles whose images identify none.
     pub passive: Vec<MarkerId>,
+    /// The passive tools' marker geometry (mm, tool frame), by which uploaded images are
+    /// identified; a tool without an entry is only served in order.
+    pub geometry: Vec<(MarkerId, Vec<[f64; 3]>)>,
+}
+
+/// Two geometries are the same tool when their sorted inter-marker distances agree this well.
+pub const GEOMETRY_TOLERANCE_MM: f64 = 0.5;
+
+/// The sorted distances between the markers: a tool's signature, whatever its frame.
+fn signature(markers: &[[f64; 3]]) -> Vec<f64> {
+    let mut d = Vec::new();
+    for (i, a) in markers.iter().enumerate() {
+        for b in &markers[i + 1..] {
+            d.push(((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt());
+        }
+    }
+    d.sort_by(f64::total_cmp);
+    d
+}
+
+fn same_tool(a: &[[f64; 3]], b: &[[f64; 3]]) -> bool {
+    let (sa, sb) = (signature(a), signature(b));
+    a.len() == b.len()
+        && sa
+            .iter()
+            .zip(&sb)
+            .all(|(x, y)| (x - y).abs() <= GEOMETRY_TOLERANCE_MM)
 }
 
 impl NdiDeviceConfig {
@@ -42,7 +71,14 @@ impl NdiDeviceConfig {
                 .map(|(i, id)| (0x0A + i as u8, id.clone()))
                 .collect(),
             passive: ids.iter().skip(n).cloned().collect(),
+            geometry: Vec::new(),
         }
+    }
+
+    /// With the passive tools' marker geometry, to identify uploaded images by.
+    pub fn with_geometry(mut self, geometry: Vec<(MarkerId, Vec<[f64; 3]>)>) -> Self {
+        self.geometry = geometry;
+        self
     }
 }
 
@@ -68,7 +104,6 @@ pub struct NdiDevice {
     config: NdiDeviceConfig,
     session: Session,
     slots: Vec<Slot>,
-    passive_used: usize,
     truth: Box<dyn TrackerTruth + Send>,
     latest: Option<TrackerFrame>,
     input: Vec<u8>,
@@ -84,7 +119,6 @@ impl NdiDevice {
             config,
             session: Session::new(),
             slots: Vec::new(),
-            passive_used: 0,
             truth,
             latest: None,
             input: Vec::new(),
@@ -99,7 +133,6 @@ impl NdiDevice {
     fn power_up(&mut self) {
         self.session.reset();
         self.slots.clear();
-        self.passive_used = 0;
         for (h, id) in &self.config.wired {
             self.session.plug(*h);
             self.slots.push(Slot {
@@ -128,6 +161,26 @@ impl NdiDevice {
     }
 
     /// The ROM image written to `handle`.
+    /// Gives the passive handle `h` its tool: the one whose geometry its image holds, else the
+    /// next in the list not yet taken.
+    fn identify(&mut self, h: u8) {
+        let taken: Vec<MarkerId> = self.slots.iter().filter_map(|s| s.marker.clone()).collect();
+        let free = |id: &MarkerId| !taken.contains(id);
+        let Some(slot) = self.slots.iter_mut().find(|s| s.handle == h) else {
+            return;
+        };
+        let image = otodrill_protocols::ndi::decode_rom(&slot.rom).ok();
+        let by_geometry = image.and_then(|m| {
+            self.config
+                .geometry
+                .iter()
+                .find(|(id, g)| free(id) && same_tool(g, &m))
+                .map(|(id, _)| id.clone())
+        });
+        slot.marker =
+            by_geometry.or_else(|| self.config.passive.iter().find(|id| free(id)).cloned());
+    }
+
     pub fn rom(&self, handle: u8) -> Option<&[u8]> {
         self.slots
             .iter()
@@ -232,7 +285,6 @@ impl NdiDevice {
                 address,
                 data,
             } => {
-                let next = self.config.passive.get(self.passive_used).cloned();
                 let slot = self
                     .slots
                     .iter_mut()
@@ -245,10 +297,6 @@ impl NdiDevice {
                 if let Some(dst) = slot.rom.get_mut(at..at + data.len()) {
                     dst.copy_from_slice(data);
                 }
-                if slot.marker.is_none() {
-                    slot.marker = next;
-                    self.passive_used += 1;
-                }
                 Reply::Okay
             }
             Command::Phf(h) => {
@@ -258,7 +306,11 @@ impl NdiDevice {
             Command::Pinit(h) => {
                 let slot = self.slots.iter().find(|s| s.handle == *h);
                 match slot {
-                    Some(s) if s.marker.is_some() || !s.rom.is_empty() => Reply::Okay,
+                    Some(s) if s.marker.is_some() => Reply::Okay,
+                    Some(s) if !s.rom.is_empty() => {
+                        self.identify(*h);
+                        Reply::Okay
+                    }
                     // A passive handle without a ROM image: no tool definition.
                     _ => return Err(ErrorCode(0x0D)),
                 }
