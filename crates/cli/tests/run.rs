@@ -612,7 +612,7 @@ fn missing_setup_files_name_the_command_that_makes_them() {
     args.extend(["--calibration", s(&f.calibration)]);
     let mut twice = args.clone();
     twice.extend(["--calibration", s(&f.calibration)]);
-    fails_with(&twice, "two --calibration outputs give tool_T_tcp");
+    fails_with(&twice, "two calibration files give tool_T_tcp");
     args.extend(["--operator", "keyboard"]);
     fails_with(&args, "needs a terminal");
 }

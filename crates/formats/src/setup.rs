@@ -132,15 +132,26 @@ impl DrillFile {
 }
 
 /// The hand-eye calibration: `ee_T_tool`, `cam_T_base` and, with the robot base's marker,
-/// `rob_T_base`, with the loop residuals.
+/// `rob_T_base`, with the loop residuals. `run` needs `rob_T_base` and its translation
+/// residual; a file that gives only those (a base calibrated elsewhere) is read too.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HandEyeFile {
     #[serde(default = "schema_version")]
     pub schema_version: u32,
-    #[serde(rename = "ee_T_tool", with = "rows")]
-    pub ee_t_tool: Transform<Ee, Tool>,
-    #[serde(rename = "cam_T_base", with = "rows")]
-    pub cam_t_base: Transform<Cam, Base>,
+    #[serde(
+        rename = "ee_T_tool",
+        with = "rows::option",
+        default,
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub ee_t_tool: Option<Transform<Ee, Tool>>,
+    #[serde(
+        rename = "cam_T_base",
+        with = "rows::option",
+        default,
+        skip_serializing_if = "Option::is_none"
+    )]
+    pub cam_t_base: Option<Transform<Cam, Base>>,
     #[serde(
         rename = "rob_T_base",
         with = "rows::option",
@@ -148,11 +159,15 @@ pub struct HandEyeFile {
         skip_serializing_if = "Option::is_none"
     )]
     pub rob_t_base: Option<Transform<Rob, Base>>,
-    pub rotation_residual_deg: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotation_residual_deg: Option<f64>,
     pub translation_residual_mm: f64,
-    pub method: String,
-    pub refined: bool,
-    pub n: usize,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refined: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub n: Option<usize>,
 }
 
 /// A residual the gates read: finite and not negative.
@@ -226,7 +241,9 @@ impl DrillFile {
 impl HandEyeFile {
     pub fn validate(&self, path: &Path) -> Result<(), FormatError> {
         version(path, self.schema_version)?;
-        residual(path, "rotation_residual_deg", self.rotation_residual_deg)?;
+        if let Some(r) = self.rotation_residual_deg {
+            residual(path, "rotation_residual_deg", r)?;
+        }
         residual(
             path,
             "translation_residual_mm",
@@ -275,18 +292,18 @@ pub fn read_calibrations(paths: &[impl AsRef<Path>]) -> Result<Calibrations, For
                     return Err(invalid(
                         path,
                         at("tool_T_tcp"),
-                        "a second drill calibration",
+                        "two calibration files give tool_T_tcp",
                     ));
                 }
             }
-            if o.get("ee_T_tool").is_some() {
+            if o.get("ee_T_tool").is_some() || o.get("rob_T_base").is_some() {
                 let h: HandEyeFile = parse(&text, path)?;
                 h.validate(path)?;
                 if out.hand_eye.replace(h).is_some() {
                     return Err(invalid(
                         path,
-                        at("ee_T_tool"),
-                        "a second hand-eye calibration",
+                        at("rob_T_base"),
+                        "two calibration files give the hand-eye calibration",
                     ));
                 }
             }

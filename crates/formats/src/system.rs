@@ -30,6 +30,10 @@ pub struct SystemConfig {
     /// How the simulator models this system (ignored when driving real devices).
     #[serde(default)]
     pub sim: crate::sim::SimConfig,
+    /// The folder the file's relative paths (NDI tool definitions) resolve against: the system
+    /// file's own; `None` for a built-in system, whose tool definitions are compiled in.
+    #[serde(skip)]
+    pub dir: Option<std::path::PathBuf>,
 }
 
 /// Robot interfaces otodrill speaks.
@@ -378,9 +382,32 @@ impl SystemConfig {
         Self::parse(text, Path::new(NO_FILE))
     }
 
-    /// Reads and validates a system file.
+    /// Reads and validates a system file; its relative paths resolve against its folder.
     pub fn from_path(path: &Path) -> Result<Self, FormatError> {
-        Self::parse(&read_text(path)?, path)
+        let mut cfg = Self::parse(&read_text(path)?, path)?;
+        cfg.dir = Some(
+            path.parent()
+                .map_or_else(|| std::path::PathBuf::from("."), Path::to_path_buf),
+        );
+        Ok(cfg)
+    }
+
+    /// The bytes of the tool-definition file `path` names (an NDI passive tool's
+    /// `tracker_id`): relative to the system file's folder, or a built-in system's own.
+    pub fn tool_definition(&self, path: &str) -> Result<Vec<u8>, FormatError> {
+        match &self.dir {
+            Some(d) => {
+                let p = d.join(path);
+                std::fs::read(&p).map_err(|cause| FormatError::Read { path: p, cause })
+            }
+            None => embedded_tool_definition(path)
+                .map(<[u8]>::to_vec)
+                .ok_or_else(|| FormatError::Config {
+                    path: format!("<embedded {}>", self.name).into(),
+                    key: "tools.tracker_id".into(),
+                    message: format!("{path:?} is not a tool definition of the built-in systems"),
+                }),
+        }
     }
 
     /// One of the system files compiled into the binary (see [`embedded`]), parsed.
@@ -673,6 +700,19 @@ impl SystemConfig {
 
 /// Names of the system files compiled into the binary.
 pub const EMBEDDED_SYSTEMS: [&str; 2] = ["hannover", "vanderbilt"];
+
+/// The tool definitions (NDI `.rom` images) of the built-in systems' passive tools, by the
+/// path their `tracker_id` gives (`systems/rom/`, written by `otodrill sim tool-definitions`).
+pub fn embedded_tool_definition(path: &str) -> Option<&'static [u8]> {
+    match path {
+        "rom/8700339.rom" => Some(include_bytes!("../../../systems/rom/8700339.rom")),
+        "rom/patient.rom" => Some(include_bytes!("../../../systems/rom/patient.rom")),
+        "rom/robot-base.rom" => Some(include_bytes!("../../../systems/rom/robot-base.rom")),
+        "rom/pointer.rom" => Some(include_bytes!("../../../systems/rom/pointer.rom")),
+        "rom/detent.rom" => Some(include_bytes!("../../../systems/rom/detent.rom")),
+        _ => None,
+    }
+}
 
 /// The text of a system file compiled into the binary (`"hannover"`, `"vanderbilt"`), the
 /// defaults when no `--system` file is given.

@@ -7,8 +7,6 @@
 //!
 //! Adding a device is a driver and one arm here (docs/adding-a-device.md).
 
-use std::path::{Path, PathBuf};
-
 use otodrill_devices::Tracker;
 use otodrill_drivers::dtrack::{DtrackConfig, DtrackTracker};
 use otodrill_drivers::melfa::{MelfaConfig, MelfaDriver};
@@ -42,6 +40,24 @@ fn open(url: &str, e: impl std::fmt::Display) -> ConnectError {
         url: url.to_string(),
         message: e.to_string(),
     }
+}
+
+/// The system's NDI passive tools: each one's definition file and name.
+pub fn rom_tools(cfg: &SystemConfig) -> Result<Vec<RomTool>, otodrill_formats::FormatError> {
+    cfg.tools
+        .iter()
+        .filter_map(|t| match &t.tracker_id {
+            TrackerId::Name(rom) => Some((rom, t)),
+            TrackerId::Number(_) => None,
+        })
+        .map(|(rom, t)| {
+            Ok(RomTool {
+                path: rom.into(),
+                image: Some(cfg.tool_definition(rom)?),
+                name: Some(t.name.clone()),
+            })
+        })
+        .collect()
 }
 
 /// The robot's link cycle, µs.
@@ -87,24 +103,9 @@ pub fn robot(url: &str, cfg: &SystemConfig) -> Result<Box<dyn RealtimeRobot>, Co
     }
 }
 
-/// The folder a system file's relative paths (NDI tool-definition files) are relative to: the
-/// file's own; for a built-in system, the repository's `systems/` folder it was built from.
-pub fn system_dir(system: &str) -> PathBuf {
-    match SystemConfig::from_embedded(system) {
-        Some(_) => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../systems"),
-        None => Path::new(system)
-            .parent()
-            .map_or_else(|| PathBuf::from("."), Path::to_path_buf),
-    }
-}
-
 /// The tracker driver for `url`, which must name the system's kind of tracker; its bodies named
-/// by the system file's tools (`dir`: the folder of the tools' definition files).
-pub fn tracker(
-    url: &str,
-    cfg: &SystemConfig,
-    dir: &Path,
-) -> Result<Box<dyn Tracker>, ConnectError> {
+/// by the system file's tools (NDI passive tools by their definition files).
+pub fn tracker(url: &str, cfg: &SystemConfig) -> Result<Box<dyn Tracker>, ConnectError> {
     let rate_hz = cfg.tracker.rate_hz;
     let latency_us = (cfg.tracker.latency_ms * 1e3).round() as i64;
     let numbered = || {
@@ -124,17 +125,7 @@ pub fn tracker(
             Ok(Box::new(rx))
         }
         (u @ (DeviceUrl::NdiTcp { .. } | DeviceUrl::NdiSerial { .. }), TrackerKind::Ndi) => {
-            let roms = cfg
-                .tools
-                .iter()
-                .filter_map(|t| match &t.tracker_id {
-                    TrackerId::Name(rom) => Some(RomTool {
-                        path: dir.join(rom),
-                        name: Some(t.name.clone()),
-                    }),
-                    TrackerId::Number(_) => None,
-                })
-                .collect();
+            let roms = rom_tools(cfg).map_err(|e| open(url, e))?;
             let names = numbered()
                 .map(|(h, n)| u8::try_from(h).map(|h| (h, n.clone())).map_err(|_| n))
                 .collect::<Result<_, _>>()

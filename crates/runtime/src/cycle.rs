@@ -302,9 +302,14 @@ impl ControlLoop {
     fn marker_evidence(&self, now: TimeUs) -> [Option<MarkerEvidence>; 3] {
         std::array::from_fn(|k| {
             let s = self.markers[k].as_ref()?;
+            // Aged from its arrival plus the tracker's nominal latency, not from the measurement
+            // time the driver estimates: a silent tracker is then named by its own check (after
+            // three periods) before its markers go stale, whatever latency the driver measured.
+            let l = &self.config.safety;
+            let latency_us = (l.marker_max_age_us - l.tracker_silent_us).max(0);
             Some(MarkerEvidence {
                 status: s.status(),
-                age_us: s.age_us(now),
+                age_us: now.since(s.received_at()) + latency_us,
             })
         })
     }

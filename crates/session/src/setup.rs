@@ -149,14 +149,14 @@ pub fn hand_eye_file(b: &BaseCalibration, options: &HandEyeOptions) -> HandEyeFi
     let r = &b.result;
     HandEyeFile {
         schema_version: SCHEMA_VERSION,
-        ee_t_tool: r.ee_t_tool,
-        cam_t_base: r.cam_t_base,
+        ee_t_tool: Some(r.ee_t_tool),
+        cam_t_base: Some(r.cam_t_base),
         rob_t_base: Some(b.rob_t_base),
-        rotation_residual_deg: r.rotation_residual_deg,
+        rotation_residual_deg: Some(r.rotation_residual_deg),
         translation_residual_mm: r.translation_residual_mm,
-        method: r.method.name().to_string(),
-        refined: options.refine,
-        n: b.samples,
+        method: Some(r.method.name().to_string()),
+        refined: Some(options.refine),
+        n: Some(b.samples),
     }
 }
 

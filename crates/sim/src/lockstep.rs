@@ -18,7 +18,7 @@ use otodrill_drivers::melfa::{MelfaConfig, MelfaDriver};
 use otodrill_drivers::ndi::{NdiConfig, NdiTracker};
 use otodrill_drivers::rsi::{RsiConfig, RsiServer};
 use otodrill_drivers::url::DeviceUrl;
-use otodrill_formats::system::{CorrectionMode, RobotKind, SystemConfig, TrackerKind};
+use otodrill_formats::system::{CorrectionMode, RobotKind, SystemConfig, TrackerId, TrackerKind};
 use otodrill_protocols::rsi::CorrectionMode as RsiMode;
 use otodrill_world::seam::SharedWorld;
 
@@ -48,6 +48,8 @@ pub enum LoopbackError {
     NoRobot,
     #[error("the NDI simulator's thread failed during setup")]
     NdiSetup,
+    #[error("a tool definition: {0}")]
+    ToolDefinition(otodrill_formats::FormatError),
 }
 
 enum RobotPair {
@@ -377,23 +379,38 @@ fn tracker_pair(cfg: &SystemConfig, world: &SharedWorld) -> Result<TrackerPair, 
                 sim: Box::new(sim),
             })
         }
-        TrackerKind::Ndi => ndi_pair(&ids, rate, latency_us, world),
+        TrackerKind::Ndi => ndi_pair(cfg, world),
     }
 }
 
 /// The NDI device on TCP: the session's setup (INIT ... TSTART) is a blocking exchange, so the
-/// simulator answers it from its own thread; tracking then runs in lockstep. The tools are
-/// wired at port handles 0A, 0B, ... (no ROM files needed on loopback).
-fn ndi_pair(
-    ids: &[MarkerId],
-    rate: f64,
-    latency_us: i64,
-    world: &SharedWorld,
-) -> Result<TrackerPair, LoopbackError> {
-    let device = NdiDevice::new(
-        NdiDeviceConfig::split(ids, ids.len(), rate),
-        Box::new(world.clone()),
-    );
+/// simulator answers it from its own thread; tracking then runs in lockstep. The system's
+/// passive tools are loaded from their definition files, as at a site, and the simulator
+/// identifies each by the geometry uploaded; tools with a port number are wired there.
+fn ndi_pair(cfg: &SystemConfig, world: &SharedWorld) -> Result<TrackerPair, LoopbackError> {
+    let rate = cfg.tracker.rate_hz;
+    let latency_us = (cfg.tracker.latency_ms * 1e3).round() as i64;
+    let roms = otodrill_runtime::connect::rom_tools(cfg).map_err(LoopbackError::ToolDefinition)?;
+    let passive: Vec<MarkerId> = roms
+        .iter()
+        .filter_map(|r| r.name.clone().map(MarkerId))
+        .collect();
+    let wired: Vec<(u8, MarkerId)> = cfg
+        .tools
+        .iter()
+        .filter_map(|t| match t.tracker_id {
+            TrackerId::Number(h) => Some((u8::try_from(h).ok()?, MarkerId(t.name.clone()))),
+            TrackerId::Name(_) => None,
+        })
+        .collect();
+    let geometry = crate::ndi::geometry_of(cfg);
+    let config = NdiDeviceConfig {
+        rate_hz: rate,
+        wired: wired.clone(),
+        passive,
+        geometry,
+    };
+    let device = NdiDevice::new(config, Box::new(world.clone()));
     let sim = NdiSim::tcp("127.0.0.1:0", device).map_err(|e| LoopbackError::Io("NDI sim", e))?;
     let url = DeviceUrl::NdiTcp {
         host: sim.address(),
@@ -404,7 +421,8 @@ fn ndi_pair(
         NdiConfig {
             rate_hz: rate,
             latency_us,
-            names: (0x0Au8..).zip(ids.iter().map(|m| m.0.clone())).collect(),
+            roms,
+            names: wired.into_iter().map(|(h, m)| (h, m.0)).collect(),
             ..NdiConfig::default()
         },
     )

@@ -86,6 +86,7 @@ fn ndi_over_a_pty_with_rom_upload_and_baud_switch() {
         roms: vec![otodrill_drivers::ndi::RomTool {
             path: rom,
             name: Some("Pointer".into()),
+            image: None,
         }],
         ..NdiConfig::default()
     };

@@ -215,8 +215,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 
     let spindle = Spindle::new(seconds("spin-up-s", a.spin_up_s)?.as_micros() as i64);
     let robot = connect::robot(&a.robot, &cfg).context("--robot")?;
-    let tracker =
-        connect::tracker(&a.tracker, &cfg, &connect::system_dir(&a.system)).context("--tracker")?;
+    let tracker = connect::tracker(&a.tracker, &cfg).context("--tracker")?;
     let mut igtl = match a.igtl_port {
         Some(port) => Some(bind_igtl(&format!("{}:{port}", a.igtl_host))?),
         None => None,

@@ -146,17 +146,7 @@ struct FromSystem {
 fn from_system(spec: &std::path::Path, url: &DeviceUrl) -> anyhow::Result<FromSystem> {
     use otodrill_formats::system::{SystemConfig, TrackerId};
     let name = spec.to_string_lossy();
-    let (system, dir) = match SystemConfig::from_embedded(&name) {
-        Some(parsed) => (
-            parsed.with_context(|| format!("built-in system `{name}`"))?,
-            PathBuf::from("."),
-        ),
-        None => (
-            SystemConfig::from_path(spec)?,
-            spec.parent()
-                .map_or_else(|| PathBuf::from("."), PathBuf::from),
-        ),
-    };
+    let system = SystemConfig::load(&name)?;
     let ndi = matches!(url, DeviceUrl::NdiTcp { .. } | DeviceUrl::NdiSerial { .. });
     let mut out = FromSystem {
         rate_hz: Some(system.tracker.rate_hz).filter(|r| r.is_finite() && *r > 0.0),
@@ -174,7 +164,8 @@ fn from_system(spec: &std::path::Path, url: &DeviceUrl) -> anyhow::Result<FromSy
                 out.names.insert(format!("Tool{h:02X}"), plus);
             }
             (TrackerId::Name(rom), true) => out.roms.push(RomTool {
-                path: dir.join(rom),
+                path: rom.into(),
+                image: Some(system.tool_definition(rom)?),
                 name: Some(plus),
             }),
             (TrackerId::Name(_), false) => {
@@ -210,10 +201,12 @@ fn rom_tool(spec: &str) -> RomTool {
         Some((p, n)) => RomTool {
             path: PathBuf::from(p),
             name: Some(n.to_string()),
+            image: None,
         },
         None => RomTool {
             path: PathBuf::from(spec),
             name: None,
+            image: None,
         },
     }
 }

@@ -39,10 +39,13 @@ pub enum PollCommand {
     Tx,
 }
 
-/// A passive tool's ROM file and the name its pose goes by.
-#[derive(Debug, Clone, PartialEq, Eq)]
+/// A passive tool's definition (ROM) file and the name its pose goes by.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct RomTool {
+    /// Where the definition comes from (read from here unless `image` holds it).
     pub path: PathBuf,
+    /// The definition's bytes, when the caller has them already (a built-in system's).
+    pub image: Option<Vec<u8>>,
     /// `None`: `Tool<hh>` after the handle PHRQ gives it.
     pub name: Option<String>,
 }
@@ -396,8 +399,11 @@ impl NdiTracker {
     }
 
     fn upload_rom(&mut self, rom: &RomTool) -> Result<(), DeviceError> {
-        let bytes = std::fs::read(&rom.path)
-            .map_err(|e| DeviceError::Io(format!("ROM file {}: {e}", rom.path.display())))?;
+        let bytes = match &rom.image {
+            Some(b) => b.clone(),
+            None => std::fs::read(&rom.path)
+                .map_err(|e| DeviceError::Io(format!("ROM file {}: {e}", rom.path.display())))?,
+        };
         if bytes.is_empty() || bytes.len() > 0x10000 {
             return Err(DeviceError::Io(format!(
                 "ROM file {}: {} bytes (expected 1..65536)",

@@ -161,6 +161,15 @@ impl NdiDevice {
     }
 
     /// The ROM image written to `handle`.
+    /// The tool a port handle serves, once it has one.
+    pub fn tool(&self, handle: u8) -> Option<&MarkerId> {
+        self.slots
+            .iter()
+            .find(|s| s.handle == handle)?
+            .marker
+            .as_ref()
+    }
+
     /// Gives the passive handle `h` its tool: the one whose geometry its image holds, else the
     /// next in the list not yet taken.
     fn identify(&mut self, h: u8) {
@@ -543,5 +552,60 @@ mod tests {
         ));
         assert!(matches!(r.tools[1].record, HandleRecord::Valid { .. }));
         assert_eq!(r.tools[2].record, HandleRecord::Disabled);
+    }
+
+    /// Uploads `image` to a new passive handle and initialises it; the handle.
+    fn load(d: &mut NdiDevice, image: &[u8]) -> u8 {
+        let t = TimeUs(0);
+        let Reply::Handle(h) = ask(d, t, &Command::phrq_passive()) else {
+            panic!("no handle")
+        };
+        for (i, chunk) in image.chunks(64).enumerate() {
+            let mut data = [0u8; 64];
+            data[..chunk.len()].copy_from_slice(chunk);
+            let pvwr = Command::Pvwr {
+                handle: h,
+                address: (i * 64) as u16,
+                data,
+            };
+            assert_eq!(ask(d, t, &pvwr), Reply::Okay);
+        }
+        assert_eq!(ask(d, t, &Command::Pinit(h)), Reply::Okay);
+        h
+    }
+
+    #[test]
+    fn a_passive_tool_is_identified_by_the_geometry_uploaded_in_any_order() {
+        let truth = ScriptedTracker::default_tools(60.0);
+        let ids: Vec<_> = truth.tools.iter().map(|t| t.id.clone()).collect();
+        let shapes: Vec<Vec<[f64; 3]>> = (0..ids.len())
+            .map(|k| {
+                let s = 40.0 + 15.0 * k as f64;
+                vec![
+                    [0.0, 0.0, 0.0],
+                    [0.0, s, 0.0],
+                    [0.0, 20.0, 2.0 * s],
+                    [0.0, -30.0, s],
+                ]
+            })
+            .collect();
+        let geometry = ids.iter().cloned().zip(shapes.clone()).collect();
+        let config = NdiDeviceConfig::split(&ids, 0, 60.0).with_geometry(geometry);
+        let mut d = NdiDevice::new(config, Box::new(truth));
+        ask(&mut d, TimeUs(0), &Command::Init);
+        let last = ids.len() - 1;
+        // The last tool's image first, moved and turned: the distances between markers tell.
+        let turned: Vec<[f64; 3]> = shapes[last]
+            .iter()
+            .map(|p| [p[1] + 5.0, -p[0], p[2]])
+            .collect();
+        let first = load(
+            &mut d,
+            &otodrill_protocols::ndi::encode_rom(&turned).unwrap(),
+        );
+        assert_eq!(d.tool(first), Some(&ids[last]));
+        // Bytes that are no tool definition take the first tool not yet served.
+        let other = load(&mut d, &[7u8; 64]);
+        assert_eq!(d.tool(other), Some(&ids[0]));
     }
 }

@@ -264,6 +264,7 @@ fn rom_files_are_written_and_their_tools_named() {
         roms: vec![RomTool {
             path: rom.clone(),
             name: Some("Stylus".into()),
+            image: None,
         }],
         ..config()
     };
@@ -281,6 +282,7 @@ fn rom_files_are_written_and_their_tools_named() {
         roms: vec![RomTool {
             path: dir.join("nope.rom"),
             name: None,
+            image: None,
         }],
         ..config()
     };
