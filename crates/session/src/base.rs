@@ -1,11 +1,12 @@
 //! The robot base's calibration (hand-eye, sec. 4.3: "known rotations of its EE frame"): the
 //! robot turns its TCP about itself through [`TURNS_RAD`]; at each orientation, once the robot
-//! is at rest, its reported pose and the frames that see the drill's and the base's markers
-//! together are paired by time; back at the start, the solver gives `ee_T_tool`, `cam_T_base`
-//! and `rob_T_base`. Every move goes through the robot's step limits.
+//! is at rest, its reported pose goes with every frame that sees the drill's and the base's
+//! markers together (a moving robot would need them paired by time; a still one does not, and
+//! the robot's and the tracker's cycles need not line up); back at the start, the solver gives
+//! `ee_T_tool`, `cam_T_base` and `rob_T_base`. Every move goes through the robot's step limits.
 
 use nalgebra::{UnitQuaternion, Vector3};
-use otodrill_algorithms::calibration::{self as cal, HandEyeOptions, HandEyeResult, pair_by_time};
+use otodrill_algorithms::calibration::{self as cal, HandEyeOptions, HandEyeResult};
 use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Base, Cam, Ee, Rob, Tool};
 
@@ -37,13 +38,16 @@ pub enum BaseError {
     Devices { pose: usize, cause: StationError },
     #[error(
         "at orientation {pose} of the robot base's calibration the tracker saw the drill ({drill}) \
-         and the robot base ({base}) together in none of {frames} frames"
+         and the robot base ({base}) together in none of {frames} frames (the drill: {drill_status}; \
+         the base: {base_status}): keep both markers in the tracker's volume"
     )]
     NotSeen {
         pose: usize,
         drill: String,
         base: String,
         frames: usize,
+        drill_status: String,
+        base_status: String,
     },
     #[error("the robot base's hand-eye calibration")]
     Solve(#[from] cal::CalibrationError),
@@ -70,30 +74,49 @@ struct Samples {
 }
 
 impl Samples {
-    /// Adds the frames of `rest` that saw both markers, each paired with the robot state
-    /// nearest in time (within `max_dt_s`); how many.
-    fn add(&mut self, rest: &AtRest, roles: &Roles, max_dt_s: f64) -> usize {
-        let seen: Vec<(f64, (Transform<Cam, Tool>, Transform<Cam, Rob>))> = rest
-            .frames
-            .iter()
-            .filter_map(|f| {
-                let both = (f.pose(&roles.drill)?, f.pose(&roles.robot_base)?);
-                Some((f.measured_at.as_secs_f64(), both))
-            })
-            .collect();
-        let robot: Vec<(f64, Transform<Base, Ee>)> = rest
+    /// Adds the frames of `rest` that saw both markers, each with the robot's pose at rest (it
+    /// was still before the frames were taken and held still while they were: any of its states
+    /// then is the pose); how many.
+    fn add(&mut self, rest: &AtRest, roles: &Roles) -> usize {
+        let Some(ee) = rest
             .robot
             .iter()
-            .filter_map(|s| Some((s.measured_at().as_secs_f64(), s.value()?.measured_cp)))
-            .collect();
-        let pairs = pair_by_time(&seen, &robot, max_dt_s);
-        for ((tool, base), ee) in &pairs {
-            self.robot.push(*ee);
-            self.tool.push(*tool);
-            self.base.push(*base);
+            .rev()
+            .find_map(|s| s.value().map(|v| v.measured_cp))
+        else {
+            return 0;
+        };
+        let mut n = 0;
+        for f in &rest.frames {
+            if let (Some(tool), Some(base)) = (f.pose(&roles.drill), f.pose(&roles.robot_base)) {
+                self.robot.push(ee);
+                self.tool.push(tool);
+                self.base.push(base);
+                n += 1;
+            }
         }
-        pairs.len()
+        n
     }
+}
+
+/// How `id` was reported in `frames`: each status with its count ("valid 2, out-of-volume 2").
+fn statuses(frames: &[otodrill_devices::TrackerFrame], id: &otodrill_devices::MarkerId) -> String {
+    let mut counts: Vec<(String, usize)> = Vec::new();
+    for f in frames {
+        let s = f
+            .markers
+            .iter()
+            .find(|m| &m.id == id)
+            .map_or("not reported".to_string(), |m| {
+                format!("{:?}", m.pose.status())
+            });
+        match counts.iter_mut().find(|(k, _)| *k == s) {
+            Some((_, n)) => *n += 1,
+            None => counts.push((s, 1)),
+        }
+    }
+    let parts: Vec<String> = counts.iter().map(|(s, n)| format!("{s} {n}")).collect();
+    parts.join(", ")
 }
 
 /// Turns the TCP from the rotation `at` (from its start, BASE) to `goal`.
@@ -109,13 +132,11 @@ fn turn_to(
     Ok(())
 }
 
-/// Calibrates the robot base through `st`. `max_dt_s` pairs a frame with a robot state (the
-/// robot's link cycle); `options` chooses the solver.
+/// Calibrates the robot base through `st`; `options` chooses the solver.
 pub fn calibrate(
     st: &mut Station,
     roles: &Roles,
     limits: &StepLimits,
-    max_dt_s: f64,
     options: &HandEyeOptions,
 ) -> Result<BaseCalibration, BaseError> {
     let mut samples = Samples::default();
@@ -127,12 +148,14 @@ pub fn calibrate(
         let rest = st
             .record_at_rest(FRAMES_PER_POSE, REST_TIMEOUT_US)
             .map_err(devices)?;
-        if samples.add(&rest, roles, max_dt_s) == 0 {
+        if samples.add(&rest, roles) == 0 {
             return Err(BaseError::NotSeen {
                 pose,
                 drill: roles.drill.0.clone(),
                 base: roles.robot_base.0.clone(),
                 frames: rest.frames.len(),
+                drill_status: statuses(&rest.frames, &roles.drill),
+                base_status: statuses(&rest.frames, &roles.robot_base),
             });
         }
     }

@@ -58,8 +58,6 @@ pub struct SetupPlan {
     pub capture: CaptureConfig,
     pub hand_eye: HandEyeOptions,
     pub limits: StepLimits,
-    /// A frame and a robot state this close in time are paired for the hand-eye, s.
-    pub pair_dt_s: f64,
     /// The static recording's length, µs.
     pub static_us: i64,
 }
@@ -81,7 +79,6 @@ impl SetupPlan {
             capture: CaptureConfig::default(),
             hand_eye: HandEyeOptions::default(),
             limits: StepLimits::of(cfg),
-            pair_dt_s: cfg.robot.link_cycle_ms.unwrap_or(cfg.robot.cycle_ms) * 1e-3,
             static_us: noise::STATIC_US,
         })
     }
@@ -285,13 +282,7 @@ pub fn run(
                 .collect();
             capture::hands_clear(st, &tools, &plan.capture, say)?;
             say("calibrating the robot base: the robot turns the drill about its tip");
-            let b = base::calibrate(
-                st,
-                &plan.roles,
-                &plan.limits,
-                plan.pair_dt_s,
-                &plan.hand_eye,
-            )?;
+            let b = base::calibrate(st, &plan.roles, &plan.limits, &plan.hand_eye)?;
             say(&format!(
                 "robot base calibrated: residual {:.3} mm over {} samples",
                 b.result.translation_residual_mm, b.samples

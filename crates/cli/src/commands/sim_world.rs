@@ -32,7 +32,7 @@ use otodrill_formats::system::{CorrectionMode, RobotKind, SystemConfig, ToolRole
 use otodrill_protocols::rsi::CorrectionMode as RsiMode;
 use otodrill_sim::dtrack::{DtrackSim, DtrackSimConfig};
 use otodrill_sim::melfa::{MelfaSim, MelfaSimConfig};
-use otodrill_sim::ndi::{NdiDevice, NdiDeviceConfig, NdiSim};
+use otodrill_sim::ndi::{NdiDevice, NdiDeviceConfig, NdiSim, geometry_of};
 use otodrill_sim::rsi::{RsiSim, RsiSimConfig};
 use otodrill_sim::truth::drilled;
 use otodrill_world::assistant::{Assistant, DrillCalibration};
@@ -164,6 +164,9 @@ fn drill_calibration(cfg: &SystemConfig, bits: &[f64]) -> anyhow::Result<DrillCa
 /// The world of `a`: the phantom mounted and the assistant set, its timeline on stderr.
 fn world(cfg: &SystemConfig, a: &Args) -> anyhow::Result<World> {
     let mut w = World::from_system(cfg, a.seed)?;
+    // The drill turns at its set speed throughout: the real-time link has no spindle output, so
+    // the operator switches the drill on as the procedure asks (docs/run.md).
+    w.spindle_mut().set(otodrill_sim::link::SPINDLE_RPM);
     let phantom = a.phantom.or(a.assistant.then_some(Phantom::Lateral));
     let Some(p) = phantom else {
         return Ok(w);
@@ -210,10 +213,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             sim.run(&stop, d)?;
         }
         TrackerKind::Ndi => {
-            let device = NdiDevice::new(
-                NdiDeviceConfig::split(&ids, 0, rate),
-                Box::new(world.clone()),
-            );
+            let config = NdiDeviceConfig::split(&ids, 0, rate).with_geometry(geometry_of(&cfg));
+            let device = NdiDevice::new(config, Box::new(world.clone()));
             let mut sim = NdiSim::tcp(&a.tracker, device)
                 .with_context(|| format!("listen on {}", a.tracker))?;
             println!("tracker {}", sim.address());
