@@ -322,14 +322,13 @@ impl<T: RobotTruth> MelfaSim<T> {
         m.io_data = 0;
         m.t_count = self.t_count;
         m.c_count = self.c_count;
-        if let Ok(bytes) = encode(&m) {
-            if self
+        if let Ok(bytes) = encode(&m)
+            && self
                 .socket
                 .send_to(bytes.get(..PACKET_LEN).unwrap_or(&[]), peer)
                 .is_ok()
-            {
-                self.stats.sent += 1;
-            }
+        {
+            self.stats.sent += 1;
         }
         self.c_count = self.c_count.wrapping_add(1);
         self.sent_one = true;

@@ -378,14 +378,13 @@ impl<T: RobotTruth> RsiSim<T> {
             delay: Some(self.stats.late),
             unknown_elements: 0,
         };
-        if let Ok(n) = encode_rob(&rob, self.config.precision, &mut self.outbuf) {
-            if self
+        if let Ok(n) = encode_rob(&rob, self.config.precision, &mut self.outbuf)
+            && self
                 .socket
                 .send_to(self.outbuf.get(..n).unwrap_or(&[]), self.target)
                 .is_ok()
-            {
-                self.stats.sent += 1;
-            }
+        {
+            self.stats.sent += 1;
         }
         self.awaiting = Some(ipoc);
         self.answered = false;
