@@ -209,7 +209,10 @@ fn walk_through(system: &str) {
     // The supervisor stops the estimated tip within 0.5 mm of the target; the true tip is
     // off by the registration's and calibration's error along the axis besides.
     let beyond = t1["max_depth_beyond_target_mm"].as_f64().unwrap();
-    assert!(beyond < 1.4, "{system}: {beyond} mm beyond the target: {t1}");
+    assert!(
+        beyond < 1.4,
+        "{system}: {beyond} mm beyond the target: {t1}"
+    );
     assert_eq!(channels.len(), 1, "only T1 was drilled: {truth:#}");
 }
 
