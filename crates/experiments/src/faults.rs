@@ -13,7 +13,7 @@ use otodrill_formats::system::SystemConfig;
 use std::path::Path;
 
 use otodrill_runtime::procedure::State;
-use otodrill_runtime::record::Recorder;
+use otodrill_runtime::record::{CycleRecorder, Recorder};
 use otodrill_runtime::virtual_time::{run, steady_operator};
 use otodrill_sim::faults::Schedule;
 pub use otodrill_sim::faults::{Fault, Injection};
@@ -83,7 +83,7 @@ pub fn run_with_faults(
         &mut lp,
         &mut operator,
         until,
-        recorder.as_mut(),
+        recorder.as_mut().map(|r| r as &mut dyn CycleRecorder),
         &mut Both(&mut schedule, &mut truth),
     );
     if let Some(e) = s.record_error.clone() {

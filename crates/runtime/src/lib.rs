@@ -12,6 +12,7 @@ pub mod link;
 pub mod procedure;
 pub mod realtime;
 pub mod record;
+pub mod recorder_thread;
 pub mod safety;
 pub mod terminal;
 pub mod virtual_time;

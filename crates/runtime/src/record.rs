@@ -7,6 +7,11 @@
 //! | [`START_TOPIC`] | 0 | the loop's [`LoopConfig`], [`Setup`] and [`Procedure`] before its first cycle |
 //! | [`INPUTS_TOPIC`] | the cycle's `now` | the cycle's [`Inputs`] |
 //! | [`OUTPUTS_TOPIC`] | the cycle's `now` | the cycle's [`Outputs`] |
+//! | [`GAP_TOPIC`] | the first cycle missing | `{"from_us", "cycles"}`: cycles that were not recorded |
+//!
+//! In real time the recording is written on its own thread ([`RecorderThread`]): the control
+//! cycle hands each cycle to a bounded channel and never waits on the disk; when the channel is
+//! full the cycle is dropped and counted, and a gap record says so before the next one written.
 //!
 //! [`replay`] rebuilds the loop from the start message alone, feeds it the recorded inputs and
 //! compares each command it computes with the recorded one bit for bit. The loop has no clock
@@ -43,6 +48,8 @@ pub const START_TOPIC: &str = "/loop/start";
 pub const INPUTS_TOPIC: &str = "/loop/inputs";
 /// The topic of each cycle's outputs.
 pub const OUTPUTS_TOPIC: &str = "/loop/outputs";
+/// The topic of the records of cycles that were not recorded.
+pub const GAP_TOPIC: &str = "/loop/gap";
 
 /// The version of the messages' layout, in the start message.
 const FORMAT: u32 = 1;
@@ -71,8 +78,18 @@ pub enum RecordError {
     /// A cycle before time 0 (MCAP times are unsigned nanoseconds).
     #[error("cycle time {0} is before the recording's epoch")]
     BeforeEpoch(TimeUs),
-    #[error("the recorded loop cannot be rebuilt: {0}")]
+    #[error("the recorded loop cannot be rebuilt")]
     Rebuild(#[from] BadLimit),
+    /// The recording's writer thread stopped (its error comes with [`RecorderThread::finish`]).
+    #[error("the recording's writer has stopped")]
+    WriterStopped,
+}
+
+/// Where the control cycle hands each cycle to be recorded: a [`Recorder`] writes it at once
+/// (virtual time), a [`RecorderThread`] queues it for its own thread (real time).
+pub trait CycleRecorder {
+    /// Records one cycle: what [`ControlLoop::cycle`] was given and what it returned.
+    fn cycle(&mut self, inputs: &Inputs, outputs: &Outputs) -> Result<(), RecordError>;
 }
 
 /// The first message: everything [`ControlLoop::new`] takes.
@@ -85,8 +102,8 @@ struct Start {
 }
 
 /// [`Inputs`] as they come back from the log, owning what `Inputs` borrows.
-#[derive(Debug, Clone, PartialEq, serde::Deserialize)]
-struct RecordedInputs {
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub(crate) struct RecordedInputs {
     now: TimeUs,
     frame: Option<TrackerFrame>,
     robot: Option<Sample<RobotState>>,
@@ -96,6 +113,18 @@ struct RecordedInputs {
 }
 
 impl RecordedInputs {
+    /// A copy of `i` that owns its frame and state.
+    pub(crate) fn of(i: &Inputs) -> Self {
+        Self {
+            now: i.now,
+            frame: i.frame.cloned(),
+            robot: i.robot.cloned(),
+            malformed: i.malformed,
+            hmi: i.hmi,
+            spindle_at_speed: i.spindle_at_speed,
+        }
+    }
+
     fn as_inputs(&self) -> Inputs<'_> {
         Inputs {
             now: self.now,
@@ -131,7 +160,7 @@ fn schema(title: &str, description: &str) -> Vec<u8> {
 
 /// Creates the file with its three channels and the start message; the inputs' and the
 /// outputs' channel.
-fn open(path: &Path, start: &[u8]) -> std::io::Result<(mcap::Writer<BufWriter<File>>, u16, u16)> {
+fn open(path: &Path, start: &[u8]) -> std::io::Result<(mcap::Writer<BufWriter<File>>, [u16; 3])> {
     let library = concat!("otodrill-runtime ", env!("CARGO_PKG_VERSION"));
     let mut mcap = mcap::Writer::new(BufWriter::new(File::create(path)?), "", library)?;
     let mut channel = |name: &str, about: &str, topic: &str| {
@@ -153,8 +182,13 @@ fn open(path: &Path, start: &[u8]) -> std::io::Result<(mcap::Writer<BufWriter<Fi
         "one control cycle's outputs",
         OUTPUTS_TOPIC,
     )?;
+    let gap = channel(
+        "otodrill.Gap",
+        "cycles that were not recorded (the writer fell behind)",
+        GAP_TOPIC,
+    )?;
     mcap.write_message(start_id, 0, start)?;
-    Ok((mcap, inputs, outputs))
+    Ok((mcap, [inputs, outputs, gap]))
 }
 
 /// Writes one loop's recording; see the [module documentation](self).
@@ -163,6 +197,7 @@ pub struct Recorder {
     mcap: mcap::Writer<BufWriter<File>>,
     inputs: u16,
     outputs: u16,
+    gap: u16,
 }
 
 impl Recorder {
@@ -186,15 +221,17 @@ impl Recorder {
             &start,
             |b: &Start| *b == start,
         )?;
-        let (mcap, inputs, outputs) = open(path, &json).map_err(|cause| RecordError::Write {
-            path: path.into(),
-            cause,
-        })?;
+        let (mcap, [inputs, outputs, gap]) =
+            open(path, &json).map_err(|cause| RecordError::Write {
+                path: path.into(),
+                cause,
+            })?;
         Ok(Self {
             path: path.into(),
             mcap,
             inputs,
             outputs,
+            gap,
         })
     }
 
@@ -205,18 +242,19 @@ impl Recorder {
         }
     }
 
-    /// Records one cycle: what [`ControlLoop::cycle`] was given and what it returned. Nothing
-    /// is written for a cycle that cannot be recorded exactly.
-    pub fn cycle(&mut self, inputs: &Inputs, outputs: &Outputs) -> Result<(), RecordError> {
+    /// Records one cycle from an owned copy of its inputs. Nothing is written for a cycle that
+    /// cannot be recorded exactly.
+    pub(crate) fn cycle_owned(
+        &mut self,
+        inputs: &RecordedInputs,
+        outputs: &Outputs,
+    ) -> Result<(), RecordError> {
         let now = inputs.now;
-        let time_ns = u64::try_from(now.0)
-            .ok()
-            .and_then(|us| us.checked_mul(1000))
-            .ok_or(RecordError::BeforeEpoch(now))?;
+        let time_ns = nanos(now)?;
         let i = encode_exact(
             || format!("the inputs at {now}"),
             inputs,
-            |b: &RecordedInputs| b.as_inputs() == *inputs,
+            |b: &RecordedInputs| b == inputs,
         )?;
         let o = encode_exact(
             || format!("the outputs at {now}"),
@@ -229,6 +267,14 @@ impl Recorder {
             .map_err(|e| self.write_error(e))
     }
 
+    /// Records that `cycles` cycles from `from` were not recorded.
+    pub fn gap(&mut self, from: TimeUs, cycles: u64) -> Result<(), RecordError> {
+        let json = serde_json::json!({ "from_us": from.0, "cycles": cycles }).to_string();
+        self.mcap
+            .write_message(self.gap, nanos(from)?, json.as_bytes())
+            .map_err(|e| self.write_error(e))
+    }
+
     /// Closes the file (summary, footer). A recording that is not finished reads as truncated.
     pub fn finish(self) -> Result<(), RecordError> {
         match self.mcap.finish() {
@@ -238,6 +284,20 @@ impl Recorder {
                 cause,
             }),
         }
+    }
+}
+
+/// MCAP's log time of `t`: unsigned nanoseconds.
+fn nanos(t: TimeUs) -> Result<u64, RecordError> {
+    u64::try_from(t.0)
+        .ok()
+        .and_then(|us| us.checked_mul(1000))
+        .ok_or(RecordError::BeforeEpoch(t))
+}
+
+impl CycleRecorder for Recorder {
+    fn cycle(&mut self, inputs: &Inputs, outputs: &Outputs) -> Result<(), RecordError> {
+        self.cycle_owned(&RecordedInputs::of(inputs), outputs)
     }
 }
 
@@ -280,6 +340,19 @@ pub struct ReplayReport {
     pub max_command_difference_mm: f64,
     pub max_command_difference_rad: f64,
     pub overrides: GainOverrides,
+    /// Where the replay stopped because cycles were not recorded: the cycle (counted from 0)
+    /// after the last one replayed, its time, and how many were missing. A loop cannot be
+    /// replayed past a gap: its state there is unknown.
+    pub stopped_at_gap: Option<Gap>,
+}
+
+/// Cycles missing from a recording.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+pub struct Gap {
+    #[serde(default)]
+    pub cycle: u64,
+    pub from_us: i64,
+    pub cycles: u64,
 }
 
 /// A command's six numbers (a hold is zero) and the bits that identify it.
@@ -306,6 +379,7 @@ impl ReplayReport {
             max_command_difference_mm: 0.0,
             max_command_difference_rad: 0.0,
             overrides,
+            stopped_at_gap: None,
         }
     }
 
@@ -328,6 +402,8 @@ impl ReplayReport {
 struct Recording {
     start: Start,
     cycles: Vec<(RecordedInputs, RobotCommand)>,
+    /// The first gap, where the cycles end.
+    gap: Option<Gap>,
 }
 
 /// The recorded command of an outputs message (the rest of it is for viewers).
@@ -356,6 +432,7 @@ fn recording(path: &Path, file: &McapFile) -> Result<Recording, RecordError> {
     };
     let (start_id, inputs_id, outputs_id) =
         (id(START_TOPIC)?, id(INPUTS_TOPIC)?, id(OUTPUTS_TOPIC)?);
+    let gap_id = file.channel(GAP_TOPIC).map(|c| c.id);
     let mut messages = file.messages.iter();
     let start: Start = match messages.next() {
         Some(m) if m.channel_id == start_id => decode(path, "the start message", &m.data)?,
@@ -370,6 +447,18 @@ fn recording(path: &Path, file: &McapFile) -> Result<Recording, RecordError> {
     let mut cycles = Vec::new();
     while let Some(i) = messages.next() {
         let k = cycles.len();
+        if Some(i.channel_id) == gap_id {
+            let gap: Gap = decode(path, &format!("the gap after cycle {k}"), &i.data)?;
+            let gap = Gap {
+                cycle: k as u64,
+                ..gap
+            };
+            return Ok(Recording {
+                start,
+                cycles,
+                gap: Some(gap),
+            });
+        }
         let o = messages
             .next()
             .filter(|o| i.channel_id == inputs_id && o.channel_id == outputs_id)
@@ -378,7 +467,11 @@ fn recording(path: &Path, file: &McapFile) -> Result<Recording, RecordError> {
         let out: RecordedCommand = decode(path, &format!("the outputs of cycle {k}"), &o.data)?;
         cycles.push((inputs, out.command));
     }
-    Ok(Recording { start, cycles })
+    Ok(Recording {
+        start,
+        cycles,
+        gap: None,
+    })
 }
 
 /// Rebuilds the loop recorded at `path` (with `overrides`), runs it on the recorded inputs and
@@ -392,7 +485,7 @@ pub fn replay(path: &Path, overrides: &GainOverrides) -> Result<ReplayReport, Re
         path: path.into(),
         cause,
     })?;
-    let Recording { start, cycles } = recording(path, &file)?;
+    let Recording { start, cycles, gap } = recording(path, &file)?;
     let mut config = start.config;
     overrides.apply(&mut config);
     let mut lp = ControlLoop::new(config, start.setup, start.procedure)?;
@@ -401,5 +494,6 @@ pub fn replay(path: &Path, overrides: &GainOverrides) -> Result<ReplayReport, Re
         let out = lp.cycle(&inputs.as_inputs());
         report.add(inputs.now, recorded, &out.command);
     }
+    report.stopped_at_gap = gap;
     Ok(report)
 }

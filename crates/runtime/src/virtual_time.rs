@@ -15,7 +15,7 @@ use crate::cycle::{ControlLoop, Inputs, LoopConfig, Outputs};
 use crate::hmi::{Operator, Script, ScriptSegment};
 use crate::link::{Link, Observer};
 use crate::procedure::State;
-use crate::record::Recorder;
+use crate::record::CycleRecorder;
 use crate::safety::SafetyLimits;
 
 /// The share of the step limits' largest acceleration taken as the fusion's process noise.
@@ -172,7 +172,7 @@ pub fn run(
     lp: &mut ControlLoop,
     operator: &mut dyn Operator,
     until: TimeUs,
-    mut recorder: Option<&mut Recorder>,
+    mut recorder: Option<&mut dyn CycleRecorder>,
     observer: &mut dyn Observer,
 ) -> RunSummary {
     let cycle_us = lp.config().cycle_us;

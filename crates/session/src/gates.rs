@@ -34,6 +34,19 @@ pub fn check_drill(d: &DrillFile) -> Result<(), Refused> {
         .map(drop)
 }
 
+/// Checks the hand-eye calibration's gate alone (the drill's residual taken as passing).
+pub fn check_hand_eye(h: &HandEyeFile) -> Result<(), Refused> {
+    Procedure::new(QualityGates::DEFAULT)
+        .handle(
+            TimeUs(0),
+            Event::Calibration {
+                rms_mm: 0.0,
+                hand_eye_residual_mm: h.translation_residual_mm,
+            },
+        )
+        .map(drop)
+}
+
 /// A procedure past both gates at `at`, or the gate that refused.
 pub fn passed(
     at: TimeUs,

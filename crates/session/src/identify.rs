@@ -26,7 +26,8 @@ pub enum IdentifyError {
     #[error(
         "the fiducials cannot be told apart by their geometry: the best assignment's FRE is \
          {best_mm:.2} mm and the next one's {second_mm:.2} mm (less than {AMBIGUITY_RATIO} times \
-         more); touch them in the image's order instead"
+         more): register from points paired by hand (`otodrill register`) or add a fiducial \
+         that breaks the symmetry"
     )]
     Ambiguous { best_mm: f64, second_mm: f64 },
     #[error("registration")]

@@ -6,12 +6,15 @@ use std::path::Path;
 
 use otodrill_devices::{RobotCommand, TimeUs};
 use otodrill_formats::mcap;
+use otodrill_runtime::cycle::Inputs;
 use otodrill_runtime::cycle::{ControlLoop, Outputs};
 use otodrill_runtime::hmi::{HmiInput, Operator};
 use otodrill_runtime::procedure::State;
 use otodrill_runtime::record::{
-    GainOverrides, INPUTS_TOPIC, OUTPUTS_TOPIC, RecordError, Recorder, START_TOPIC, replay,
+    CycleRecorder, GainOverrides, INPUTS_TOPIC, OUTPUTS_TOPIC, RecordError, Recorder, START_TOPIC,
+    replay,
 };
+use otodrill_runtime::recorder_thread::RecorderThread;
 use otodrill_runtime::virtual_time::{run, steady_operator};
 use otodrill_sim::link::Direct;
 use otodrill_world::seam::SharedWorld;
@@ -55,7 +58,7 @@ fn record(
         &mut lp,
         &mut Hmi(hmi),
         until,
-        Some(&mut recorder),
+        Some(&mut recorder as &mut dyn otodrill_runtime::record::CycleRecorder),
         &mut (),
     );
     if let Some(e) = s.record_error {
@@ -177,4 +180,99 @@ fn a_value_json_cannot_carry_is_refused_not_written_as_null() {
         matches!(&err, RecordError::NotExact { what } if what.starts_with("the inputs")),
         "{err}"
     );
+}
+
+/// A gap record in a recording: the replay reproduces every command before it and stops there,
+/// saying where and how many cycles are missing.
+#[test]
+fn a_replay_stops_at_the_first_gap_and_says_so() {
+    let d = tempfile::tempdir().unwrap();
+    let path = d.path().join("gap.mcap");
+    let common::Ready {
+        world,
+        setup,
+        config,
+        ..
+    } = common::ready("hannover", 3);
+    let procedure = common::prepared();
+    let mut recorder = Recorder::create(&path, &config, &setup, &procedure).unwrap();
+    let mut lp = ControlLoop::new(config, setup, procedure).unwrap();
+    let cycle_us = lp.config().cycle_us;
+    let start = world.now();
+    let mut link = Direct::new(SharedWorld::new(world));
+    // 300 cycles, the recorder missing cycles 100 to 109.
+    struct Gappy<'a>(&'a mut Recorder, u64);
+    impl CycleRecorder for Gappy<'_> {
+        fn cycle(&mut self, i: &Inputs, o: &Outputs) -> Result<(), RecordError> {
+            self.1 += 1;
+            match self.1 {
+                101..=110 => Ok(()),
+                111 => {
+                    self.0.gap(TimeUs(i.now.0 - 10 * 12_000), 10)?;
+                    self.0.cycle(i, o)
+                }
+                _ => self.0.cycle(i, o),
+            }
+        }
+    }
+    let until = TimeUs(start.0 + cycle_us * 300);
+    let mut gappy = Gappy(&mut recorder, 0);
+    let s = run(
+        &mut link,
+        &mut lp,
+        &mut Hmi(steady),
+        until,
+        Some(&mut gappy as &mut dyn CycleRecorder),
+        &mut (),
+    );
+    assert!(s.record_error.is_none());
+    recorder.finish().unwrap();
+    let r = replay(&path, &GainOverrides::default()).unwrap();
+    assert_eq!(r.cycles, 100, "{r:?}");
+    assert!(r.identical, "{r:?}");
+    let gap = r.stopped_at_gap.expect("the gap is reported");
+    assert_eq!((gap.cycle, gap.cycles), (100, 10));
+}
+
+/// The recorder on its own thread with room for one cycle, fed as fast as the loop runs: every
+/// cycle is either written or dropped and counted, each run of drops is recorded as a gap, and
+/// the file replays exactly up to its first gap.
+#[test]
+fn a_recorder_thread_that_falls_behind_drops_and_counts_rather_than_waits() {
+    let d = tempfile::tempdir().unwrap();
+    let path = d.path().join("thread.mcap");
+    let common::Ready {
+        world,
+        setup,
+        config,
+        ..
+    } = common::ready("hannover", 3);
+    let procedure = common::prepared();
+    let recorder = Recorder::create(&path, &config, &setup, &procedure).unwrap();
+    let mut thread = RecorderThread::spawn(recorder, 1);
+    let mut lp = ControlLoop::new(config, setup, procedure).unwrap();
+    let cycle_us = lp.config().cycle_us;
+    let until = TimeUs(world.now().0 + cycle_us * 1000);
+    let mut link = Direct::new(SharedWorld::new(world));
+    let s = run(
+        &mut link,
+        &mut lp,
+        &mut Hmi(steady),
+        until,
+        Some(&mut thread as &mut dyn CycleRecorder),
+        &mut (),
+    );
+    assert!(s.record_error.is_none());
+    let dropped = thread.dropped();
+    let stats = thread.finish().unwrap();
+    eprintln!("{stats:?}");
+    assert_eq!(stats.written + stats.dropped, s.cycles);
+    assert_eq!(stats.dropped, dropped);
+    assert_eq!(stats.gaps > 0, stats.dropped > 0);
+    let r = replay(&path, &GainOverrides::default()).unwrap();
+    assert!(r.identical, "{r:?}");
+    match r.stopped_at_gap {
+        Some(g) => assert!(g.cycles >= 1 && r.cycles == g.cycle, "{r:?}"),
+        None => assert_eq!((stats.dropped, r.cycles), (0, s.cycles)),
+    }
 }

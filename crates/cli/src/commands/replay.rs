@@ -4,7 +4,9 @@
 //! recorded one bit for bit.
 //!
 //! Prints the report as JSON: `cycles`, `identical`, `first_divergence_cycle` (from 0) and its
-//! `first_divergence_time_us`, `max_command_difference_mm` / `_rad`, `overrides`. Exit status:
+//! `first_divergence_time_us`, `max_command_difference_mm` / `_rad`, `overrides`, and
+//! `stopped_at_gap` (`{"cycle", "from_us", "cycles"}`: where cycles the writer dropped begin; the
+//! replay stops there, as the loop's state past it is unknown). Exit status:
 //! 0 when the replay matches, or when a gain is overridden (divergence is then the point);
 //! 1 when a replay with the recorded gains diverges, or the file cannot be replayed.
 
@@ -41,6 +43,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let report = replay(&args.log, &overrides)?;
     output::print(&serde_json::to_value(&report)?)?;
+    if let Some(g) = &report.stopped_at_gap {
+        eprintln!(
+            "replay: stopped at cycle {}: {} cycles from {} us were not recorded",
+            g.cycle, g.cycles, g.from_us
+        );
+    }
     match (report.identical, report.first_divergence_cycle) {
         (false, Some(k)) if overrides.is_empty() => anyhow::bail!(
             "the replay of {} diverges from its recording at cycle {k}",

@@ -17,7 +17,8 @@ use otodrill_formats::system::SystemConfig;
 use otodrill_runtime::connect;
 use otodrill_runtime::cycle::ControlLoop;
 use otodrill_runtime::realtime::{Realtime, Spindle};
-use otodrill_runtime::record::Recorder;
+use otodrill_runtime::record::{CycleRecorder, Recorder};
+use otodrill_runtime::recorder_thread::{self, RecorderThread, RecordingStats};
 use otodrill_runtime::virtual_time::{RunSummary, run as run_loop};
 use otodrill_session::drill;
 use otodrill_session::setup::{self, SetupResult};
@@ -134,7 +135,7 @@ fn summary(
     lp: &ControlLoop,
     link: &Streamed,
     r: &SetupResult,
-    recording: &Path,
+    (recording, written): (&Path, RecordingStats),
 ) -> Value {
     let transitions: Vec<Value> = lp
         .procedure()
@@ -173,6 +174,8 @@ fn summary(
         "cycles": s.cycles,
         "recording": recording.display().to_string(),
         "record_error": s.record_error,
+        "recorded_cycles": written.written,
+        "dropped_cycles": written.dropped,
         "operator_quit": s.stopped_by == Some("operator"),
         "transitions": transitions,
         "registration": made(&r.registration, r.registration_made),
@@ -233,7 +236,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let config = drill::config(&cfg, &result, components, false);
     let frames = &result.statics.frames;
     let mut lp = drill::control_loop(config, &plan.roles, &result, channel, frames, TimeUs(0))?;
-    let mut recorder = Recorder::create(&recording, lp.config(), lp.setup(), lp.procedure())?;
+    let recorder = Recorder::create(&recording, lp.config(), lp.setup(), lp.procedure())?;
+    let mut recorder = RecorderThread::spawn(recorder, recorder_thread::DEFAULT_CAPACITY);
     let pat_t_img = result.registration.matrix.inverse();
     let mut streamed = Streamed::new(link, igtl, &plan.roles, &pat_t_img, &result, &trajectory);
     let mut keys_or_script = operator(&spec)?;
@@ -248,14 +252,15 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         &mut lp,
         &mut op,
         until,
-        Some(&mut recorder),
+        Some(&mut recorder as &mut dyn CycleRecorder),
         &mut (),
     );
     // The terminal is restored before the robot is told to stop.
     drop(keys_or_script);
     streamed.link.finish();
     let finished = recorder.finish();
-    output::print(&summary(&s, &lp, &streamed, &result, &recording))?;
+    let stats = finished.as_ref().ok().copied().unwrap_or_default();
+    output::print(&summary(&s, &lp, &streamed, &result, (&recording, stats)))?;
     finished.context("finishing the recording")?;
     if let Some(e) = &s.record_error {
         bail!("the recording stopped early: {e}");

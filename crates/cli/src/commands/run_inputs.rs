@@ -171,6 +171,10 @@ pub(super) fn setup(
         otodrill_session::gates::check_drill(d)
             .context("the calibration does not pass its gate")?;
     }
+    if let Some(h) = &given.hand_eye {
+        otodrill_session::gates::check_hand_eye(h)
+            .context("the hand-eye calibration does not pass its gate")?;
+    }
     Ok((plan, given))
 }
 

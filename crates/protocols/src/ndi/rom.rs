@@ -74,11 +74,13 @@ pub fn encode_rom(markers: &[[f64; 3]]) -> Result<[u8; ROM_LEN], RomError> {
     Ok(b)
 }
 
-/// The markers (mm, tool frame) of a tool-definition image.
+/// The markers (mm, tool frame) of a tool-definition image. A host writes the image in
+/// `PVWR` chunks of 64 bytes, so a device holds it padded to 768: bytes past [`ROM_LEN`] are
+/// ignored.
 pub fn decode_rom(bytes: &[u8]) -> Result<Vec<[f64; 3]>, RomError> {
-    if bytes.len() != ROM_LEN {
+    let Some(bytes) = bytes.get(..ROM_LEN) else {
         return Err(RomError::Length(bytes.len()));
-    }
+    };
     if &bytes[..3] != MAGIC {
         return Err(RomError::Signature);
     }
