@@ -480,7 +480,7 @@ impl SystemConfig {
                     return Err(issue(
                         "robot.cycle_ms",
                         format!(
-                            "{} ms: RSI runs at 4 ms (#IPO_FAST) or 12 ms (#IPO), protocols.md §1",
+                            "{} ms: RSI runs at 4 ms (#IPO_FAST) or 12 ms (#IPO), docs/devices/kuka-rsi.md",
                             r.cycle_ms
                         ),
                     ));
@@ -502,7 +502,7 @@ impl SystemConfig {
                 if r.correction_mode.is_some() {
                     return Err(issue(
                         "robot.correction_mode",
-                        "applies to kind = \"kuka-rsi\" only: MXT commands whole target poses (protocols.md §2)",
+                        "applies to kind = \"kuka-rsi\" only: MXT commands whole target poses (docs/devices/melfa-mxt.md)",
                     ));
                 }
             }
