@@ -305,11 +305,7 @@ impl Rig {
     /// is the largest acceleration commanded; the workstation's default takes it from the
     /// controller's step limits, for the slow motion of drilling).
     fn measure_noise(&mut self, cfg: &SystemConfig) -> Result<FusionConfig, FusionFigureError> {
-        let ids = [
-            self.bodies.drill.clone(),
-            self.bodies.robot_base.clone(),
-            self.bodies.patient.clone(),
-        ];
+        let ids = self.bodies.loop_markers();
         let tool_t_tcp = Transform::from_isometry(self.world.scene().tool_t_tcp);
         let mut fusion = measure_fusion_noise(&mut self.world, &ids, &tool_t_tcp, STATIC_US, cfg)
             .ok_or(FusionFigureError::Noise)?;

@@ -25,11 +25,29 @@ pub struct Setup {
     pub tool_t_tcp: Transform<Tool, Tcp>,
     pub rob_t_base: Transform<Rob, Base>,
     pub pat_t_img: Transform<Pat, Img>,
-    /// The tracker's names of the drill's, the robot base's and the patient's markers.
-    pub markers: [MarkerId; 3],
+    /// The tracker's names of the bodies the loop follows.
+    pub markers: LoopMarkers,
     pub channel: Channel,
     /// The TCP's orientation along the channel, in image coordinates.
     pub img_r_tcp: nalgebra::UnitQuaternion<f64>,
+}
+
+/// The tracker's names of the three bodies the loop follows, by role.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct LoopMarkers {
+    /// The drill's marker (`tool`).
+    pub drill: MarkerId,
+    /// The marker on the robot's base (`rob`).
+    pub robot_base: MarkerId,
+    /// The patient's reference (`pat`).
+    pub patient: MarkerId,
+}
+
+impl LoopMarkers {
+    /// The three in the order of the supervisor's marker checks: drill, robot base, patient.
+    pub fn in_order(&self) -> [&MarkerId; 3] {
+        [&self.drill, &self.robot_base, &self.patient]
+    }
 }
 
 /// The loop's parameters (from the system file).
@@ -204,7 +222,7 @@ impl ControlLoop {
             return; // a repeated frame is not a new sample
         }
         self.last_frame = Some((frame.frame_number, frame.received_at));
-        for (k, id) in self.setup.markers.iter().enumerate() {
+        for (k, id) in self.setup.markers.in_order().into_iter().enumerate() {
             let m = frame.markers.iter().find(|m| &m.id == id);
             self.markers[k] = Some(
                 m.map_or(Sample::missing(frame.measured_at, frame.received_at), |m| {

@@ -51,8 +51,8 @@ pub const OUTPUTS_TOPIC: &str = "/loop/outputs";
 /// The topic of the records of cycles that were not recorded.
 pub const GAP_TOPIC: &str = "/loop/gap";
 
-/// The version of the messages' layout, in the start message.
-const FORMAT: u32 = 1;
+/// The version of the messages' layout, in the start message (2: the set-up's markers by role).
+const FORMAT: u32 = 2;
 
 /// Why a recording could not be written or replayed.
 #[derive(Debug, thiserror::Error)]

@@ -6,12 +6,12 @@
 use otodrill_algorithms::control::{PiGains, PiLimits};
 use otodrill_algorithms::kalman::{ChannelNoise, FusionConfig, estimate_static_noise};
 use otodrill_algorithms::patient_filter::PatientFilterParams;
-use otodrill_devices::{MarkerId, RobotCommand, TimeUs, TrackerFrame};
+use otodrill_devices::{RobotCommand, TimeUs, TrackerFrame};
 use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
-use otodrill_geometry::frames::{Cam, Rob, Tcp, Tool};
+use otodrill_geometry::frames::{Rob, Tcp, Tool};
 
-use crate::cycle::{ControlLoop, Inputs, LoopConfig, Outputs};
+use crate::cycle::{ControlLoop, Inputs, LoopConfig, LoopMarkers, Outputs};
 use crate::hmi::{Operator, Script, ScriptSegment};
 use crate::link::{Link, Observer};
 use crate::procedure::State;
@@ -83,21 +83,15 @@ pub fn loop_config(cfg: &SystemConfig, fusion: FusionConfig) -> LoopConfig {
 }
 
 /// The optical TCP in `rob` (`rob_T_cam cam_T_tool tool_T_tcp`) of a frame that sees both the
-/// drill's marker (`ids[0]`) and the robot base's (`ids[1]`).
+/// drill's marker and the robot base's.
 pub fn optical_tcp(
     frame: &TrackerFrame,
-    ids: &[MarkerId; 3],
+    ids: &LoopMarkers,
     tool_t_tcp: &Transform<Tool, Tcp>,
 ) -> Option<Transform<Rob, Tcp>> {
-    let get = |k: usize| {
-        frame
-            .markers
-            .iter()
-            .find(|m| m.id == ids[k])
-            .and_then(|m| m.pose.value().copied())
-    };
-    let (tool, rob) = (get(0)?, get(1)?);
-    Some(rob.relabel::<Cam, Rob>().inverse() * tool.relabel::<Cam, Tool>() * *tool_t_tcp)
+    let tool = frame.pose::<Tool>(&ids.drill)?;
+    let rob = frame.pose::<Rob>(&ids.robot_base)?;
+    Some(rob.inverse() * tool * *tool_t_tcp)
 }
 
 /// The fusion's configuration from the frames of a static recording (the robot holding still):
@@ -106,7 +100,7 @@ pub fn optical_tcp(
 /// filter: callers choose the improvements with [`FusionConfig::with`].
 pub fn fusion_from_static(
     frames: &[TrackerFrame],
-    ids: &[MarkerId; 3],
+    ids: &LoopMarkers,
     tool_t_tcp: &Transform<Tool, Tcp>,
     cfg: &SystemConfig,
 ) -> Option<FusionConfig> {

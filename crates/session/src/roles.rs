@@ -3,6 +3,7 @@
 
 use otodrill_devices::MarkerId;
 use otodrill_formats::system::{SystemConfig, ToolRole};
+use otodrill_runtime::cycle::LoopMarkers;
 
 /// The tracker's names of the bodies of a session.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -36,12 +37,12 @@ impl Roles {
         })
     }
 
-    /// The three bodies the control loop follows, in its order (drill, robot base, patient).
-    pub fn loop_markers(&self) -> [MarkerId; 3] {
-        [
-            self.drill.clone(),
-            self.robot_base.clone(),
-            self.patient.clone(),
-        ]
+    /// The three bodies the control loop follows.
+    pub fn loop_markers(&self) -> LoopMarkers {
+        LoopMarkers {
+            drill: self.drill.clone(),
+            robot_base: self.robot_base.clone(),
+            patient: self.patient.clone(),
+        }
     }
 }

@@ -157,7 +157,7 @@ impl Link for Direct {
 /// ([`otodrill_runtime::virtual_time::fusion_from_static`]).
 pub fn measure_fusion_noise(
     world: &mut World,
-    ids: &[otodrill_devices::MarkerId; 3],
+    ids: &otodrill_runtime::cycle::LoopMarkers,
     tool_t_tcp: &Transform<otodrill_geometry::frames::Tool, otodrill_geometry::frames::Tcp>,
     duration_us: i64,
     cfg: &otodrill_formats::system::SystemConfig,

@@ -13,6 +13,7 @@ use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
 use otodrill_geometry::frames::{Cam, Img, Pat, Tcp, Tool};
 use otodrill_protocols::igtl::{Body, Message, PointRecord, Timestamp, TransformBody};
+use otodrill_runtime::cycle::LoopMarkers;
 use otodrill_runtime::link::{Link, Tap};
 use otodrill_runtime::realtime::Realtime;
 
@@ -26,8 +27,8 @@ pub(super) struct Stream {
     pub(super) server: IgtlServer,
     /// Unix time of the loop's time zero, s.
     unix_zero_s: f64,
-    markers: [MarkerId; 3],
-    /// `<Tool>ToTracker` for each of the three markers.
+    markers: LoopMarkers,
+    /// `<Tool>ToTracker` for the drill, the robot base and the patient.
     devices: [String; 3],
     tool_t_tcp: Isometry3<f64>,
     /// `ras_T_pat`: the patient's marker into the image's RAS coordinates (Slicer's).
@@ -167,7 +168,7 @@ impl Stream {
     /// The stream of the loop once the registration and the drill are known.
     pub(super) fn new(
         server: IgtlServer,
-        markers: &[MarkerId; 3],
+        markers: &LoopMarkers,
         pat_t_img: &Transform<Pat, Img>,
         tool_t_tcp: &Transform<Tool, Tcp>,
         t: &Trajectory,
@@ -176,7 +177,7 @@ impl Stream {
             server,
             unix_zero_s: 0.0,
             devices: markers
-                .clone()
+                .in_order()
                 .map(|m| format!("{}ToTracker", plus_name(&m.0))),
             markers: markers.clone(),
             tool_t_tcp: *tool_t_tcp.isometry(),
@@ -213,8 +214,10 @@ impl Stream {
             self.next_plan = TimeUs(t.0 + PLAN_PERIOD_US);
         }
         let Some(f) = frame else { return };
-        let poses: [Option<Isometry3<f64>>; 3] =
-            std::array::from_fn(|k| f.pose::<Cam>(&self.markers[k]).map(|p| *p.isometry()));
+        let poses: [Option<Isometry3<f64>>; 3] = self
+            .markers
+            .in_order()
+            .map(|m| f.pose::<Cam>(m).map(|p| *p.isometry()));
         for (k, p) in poses.iter().enumerate() {
             if let Some(p) = p {
                 let device = self.devices[k].clone();

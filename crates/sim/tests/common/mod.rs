@@ -8,7 +8,7 @@ use otodrill_algorithms::trajectory::Channel;
 use otodrill_devices::{MarkerId, TimeUs};
 use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
-use otodrill_runtime::cycle::{LoopConfig, Setup};
+use otodrill_runtime::cycle::{LoopConfig, LoopMarkers, Setup};
 use otodrill_runtime::procedure::{Event, Procedure, QualityGates};
 use otodrill_runtime::virtual_time::loop_config;
 use otodrill_sim::link::measure_fusion_noise;
@@ -30,7 +30,11 @@ pub fn true_setup(world: &World, channel_index: usize) -> (Setup, (Point3<f64>, 
         tool_t_tcp: Transform::from_isometry(scene.tool_t_tcp),
         rob_t_base: Transform::from_isometry(scene.rob_t_base),
         pat_t_img: Transform::from_isometry(m.pat_t_block),
-        markers: ["drill", "robot-base", "patient"].map(|n| MarkerId(n.into())),
+        markers: LoopMarkers {
+            drill: MarkerId("drill".into()),
+            robot_base: MarkerId("robot-base".into()),
+            patient: MarkerId("patient".into()),
+        },
         channel,
         img_r_tcp,
     };
