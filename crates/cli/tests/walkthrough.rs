@@ -171,7 +171,7 @@ fn walk_through(system: &str) {
     eprintln!("{system}: {stderr}");
     assert_eq!(
         summary["final_state"], "done",
-        "{system}: {summary:#}\n{stderr}"
+        "{system}: {summary:#}\n{stderr}\nsim world: {world_err}"
     );
     assert_eq!(summary["link"]["missed_handshakes"], 0, "{summary:#}");
     let reg = &summary["registration"];

@@ -124,6 +124,15 @@ impl<T> Sample<T> {
         self.value.as_ref()
     }
 
+    /// The same sample on a clock whose zero is `by_us` later: both times move `by_us` earlier.
+    pub fn shifted(self, by_us: i64) -> Self {
+        Self {
+            measured_at: TimeUs(self.measured_at.0 - by_us),
+            received_at: TimeUs(self.received_at.0 - by_us),
+            ..self
+        }
+    }
+
     pub fn map<U>(self, f: impl FnOnce(T) -> U) -> Sample<U> {
         Sample {
             measured_at: self.measured_at,

@@ -1,7 +1,11 @@
-//! The one non-blocking UDP receive the drivers and simulators share.
+//! The non-blocking UDP receive and the wait for a datagram the drivers and simulators share.
 
 use std::io::{self, ErrorKind};
 use std::net::{SocketAddr, UdpSocket};
+use std::time::Duration;
+
+use otodrill_devices::DeviceError;
+use rustix::event::{PollFd, PollFlags, Timespec};
 
 /// The next datagram waiting on a non-blocking `socket`, if any: `Ok(None)` when nothing is
 /// waiting, retried when a signal interrupts the call, and any other error returned (e.g. an
@@ -17,6 +21,23 @@ pub fn recv_datagram(
             Err(e) if e.kind() == ErrorKind::Interrupted => continue,
             Err(e) => return Err(e),
         }
+    }
+}
+
+/// Blocks up to `timeout` until `socket` has a datagram (or a pending error, which the next
+/// read reports), without consuming it. `poll(2)` with a nanosecond timeout: a socket read
+/// timeout would round to the kernel's tick (up to 4 ms), a whole cycle's jitter to a
+/// controller that paces itself by this wait.
+pub fn wait_readable(socket: &UdpSocket, timeout: Duration) -> Result<bool, DeviceError> {
+    let timeout = Timespec::try_from(timeout).unwrap_or(Timespec {
+        tv_sec: i64::MAX,
+        tv_nsec: 0,
+    });
+    let mut fds = [PollFd::new(socket, PollFlags::IN)];
+    match rustix::event::poll(&mut fds, Some(&timeout)) {
+        Ok(n) => Ok(n > 0),
+        Err(rustix::io::Errno::INTR) => Ok(false),
+        Err(e) => Err(DeviceError::Io(e.to_string())),
     }
 }
 

@@ -5,9 +5,12 @@
 //! bodies are named by the system file's tools (NDI passive tools by their tool-definition files,
 //! relative to the system file's folder).
 //!
+//! Without a URL on the command line the system file's (`robot.url`, `tracker.url`:
+//! `udp://`, `tcp://` or `serial://` addresses) is used, in this syntax for its kind
+//! ([`robot_url`], [`tracker_url`]).
+//!
 //! Adding a device is a driver and one arm here (docs/adding-a-device.md).
 
-use otodrill_devices::Tracker;
 use otodrill_drivers::dtrack::{DtrackConfig, DtrackTracker};
 use otodrill_drivers::melfa::{MelfaConfig, MelfaDriver};
 use otodrill_drivers::ndi::{NdiConfig, NdiTracker, RomTool};
@@ -16,7 +19,7 @@ use otodrill_drivers::url::{DeviceUrl, UrlError};
 use otodrill_formats::system::{CorrectionMode, RobotKind, SystemConfig, TrackerId, TrackerKind};
 use otodrill_protocols::rsi::CorrectionMode as RsiMode;
 
-use crate::realtime::RealtimeRobot;
+use crate::realtime::{RealtimeRobot, RealtimeTracker};
 
 /// Why a device could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -40,6 +43,49 @@ fn open(url: &str, e: impl std::fmt::Display) -> ConnectError {
         url: url.to_string(),
         message: e.to_string(),
     }
+}
+
+/// A system file's device address (`udp://HOST:PORT`, `tcp://HOST:PORT`, `serial:///dev/...`)
+/// in the factory's syntax for the device's kind; one already in that syntax is kept.
+fn system_url(device: &'static str, url: &str, scheme: &str) -> Result<String, ConnectError> {
+    let rest = match url.split_once("://") {
+        Some(("udp" | "tcp" | "serial", rest)) => rest,
+        Some((s, _)) if s == scheme => return Ok(url.to_string()),
+        _ => {
+            return Err(ConnectError::Kind {
+                device,
+                url: url.to_string(),
+                kind: format!("{scheme} (the system file's url)"),
+            });
+        }
+    };
+    Ok(format!("{scheme}://{rest}"))
+}
+
+/// The robot's URL: `flag` (`--robot`) if given, else the system file's `robot.url`.
+pub fn robot_url(flag: Option<&str>, cfg: &SystemConfig) -> Result<String, ConnectError> {
+    if let Some(f) = flag {
+        return Ok(f.to_string());
+    }
+    let scheme = match cfg.robot.kind {
+        RobotKind::KukaRsi => "kuka-rsi",
+        RobotKind::MelfaMxt => "melfa",
+    };
+    system_url("robot", &cfg.robot.url, scheme)
+}
+
+/// The tracker's URL: `flag` (`--tracker`) if given, else the system file's `tracker.url`.
+pub fn tracker_url(flag: Option<&str>, cfg: &SystemConfig) -> Result<String, ConnectError> {
+    if let Some(f) = flag {
+        return Ok(f.to_string());
+    }
+    let url = &cfg.tracker.url;
+    let scheme = match (cfg.tracker.kind, url.split_once("://").map(|(s, _)| s)) {
+        (TrackerKind::Dtrack, _) => "dtrack",
+        (TrackerKind::Ndi, Some("serial" | "ndi-serial")) => "ndi-serial",
+        (TrackerKind::Ndi, _) => "ndi-tcp",
+    };
+    system_url("tracker", url, scheme)
 }
 
 /// The system's NDI passive tools: each one's definition file and name.
@@ -105,7 +151,7 @@ pub fn robot(url: &str, cfg: &SystemConfig) -> Result<Box<dyn RealtimeRobot>, Co
 
 /// The tracker driver for `url`, which must name the system's kind of tracker; its bodies named
 /// by the system file's tools (NDI passive tools by their definition files).
-pub fn tracker(url: &str, cfg: &SystemConfig) -> Result<Box<dyn Tracker>, ConnectError> {
+pub fn tracker(url: &str, cfg: &SystemConfig) -> Result<RealtimeTracker, ConnectError> {
     let rate_hz = cfg.tracker.rate_hz;
     let latency_us = (cfg.tracker.latency_ms * 1e3).round() as i64;
     let numbered = || {
@@ -145,5 +191,42 @@ pub fn tracker(url: &str, cfg: &SystemConfig) -> Result<Box<dyn Tracker>, Connec
             url: url.to_string(),
             kind: format!("{kind:?}"),
         }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn system(name: &str) -> SystemConfig {
+        SystemConfig::from_embedded(name)
+            .and_then(Result::ok)
+            .expect("an embedded system")
+    }
+
+    #[test]
+    fn the_system_files_addresses_are_the_default_urls_and_a_flag_overrides_them() {
+        let h = system("hannover");
+        assert_eq!(robot_url(None, &h).unwrap(), "kuka-rsi://0.0.0.0:49152");
+        assert_eq!(tracker_url(None, &h).unwrap(), "dtrack://0.0.0.0:5000");
+        let v = system("vanderbilt");
+        assert_eq!(robot_url(None, &v).unwrap(), "melfa://192.168.0.20:10000");
+        assert_eq!(
+            tracker_url(None, &v).unwrap(),
+            "ndi-serial:///dev/ttyUSB0?baud=115200"
+        );
+        let flag = "ndi-tcp://127.0.0.1:8765";
+        assert_eq!(tracker_url(Some(flag), &v).unwrap(), flag);
+        for url in [robot_url(None, &h), tracker_url(None, &v)] {
+            DeviceUrl::parse(&url.unwrap()).expect("the factory's syntax");
+        }
+    }
+
+    #[test]
+    fn a_system_url_of_another_kind_is_refused_naming_it() {
+        let mut h = system("hannover");
+        h.robot.url = "melfa://10.0.0.1:10000".into();
+        let e = robot_url(None, &h).unwrap_err().to_string();
+        assert!(e.contains("melfa://10.0.0.1:10000"), "{e}");
     }
 }

@@ -8,6 +8,7 @@ pub mod connect;
 pub mod cycle;
 pub mod evdev;
 pub mod hmi;
+pub mod igtl_stream;
 pub mod link;
 pub mod procedure;
 pub mod realtime;

@@ -1,8 +1,13 @@
-//! The loop against real devices on the wall clock. The robot
-//! driver (KUKA RSI server or MELFA MXT client) and the tracker driver (DTrack receiver or NDI
-//! host) are polled from one thread; [`Realtime::exchange`] sleeps until the wall clock reaches
-//! the cycle's time, answering every robot message the moment it arrives (the controller's
-//! handshake does not wait for the loop), then hands the loop what arrived.
+//! The loop against real devices on the wall clock, each device on its own thread.
+//!
+//! **Threads.** The robot driver (KUKA RSI server or MELFA MXT client) is served by the robot's
+//! thread: it waits on the driver's socket and answers each controller message the moment it
+//! arrives, with the newest command the loop handed over (the protocol's hold when none), so
+//! the controller's handshake never waits for the loop, the tracker or telemetry. The tracker
+//! driver (DTrack receiver or NDI host) is polled on the tracker's thread. The loop's thread
+//! ([`Realtime::exchange`]) sleeps until the cycle's time and takes what arrived: the newest
+//! robot state and tracker frame, moved out of their slots (nothing is copied or allocated on
+//! the loop's side). The slots are mutexes held only to move a value in or out.
 //!
 //! **Two clocks.** The drivers run on the link's monotonic clock from [`Realtime::new`] (they
 //! keep their own timestamps, which must never jump). The loop's time starts at zero when
@@ -28,6 +33,8 @@
 //! cycle's time and for the controller's message, so the set-up's moves answer the controller
 //! as the loop's do.
 
+use std::sync::{Arc, Condvar, Mutex, MutexGuard, PoisonError};
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use otodrill_devices::{
@@ -38,18 +45,24 @@ use otodrill_drivers::rsi::RsiServer;
 
 use crate::link::{Link, Tap};
 
-/// The longest the link waits on the robot's socket before it polls the tracker again.
+/// The longest the robot's thread waits on its socket before it looks at the loop's requests.
 const POLL_SLICE: Duration = Duration::from_millis(1);
+
+/// How often the tracker's thread polls its driver.
+const TRACKER_POLL: Duration = Duration::from_micros(500);
 
 /// Link cycles the robot driver is serviced after [`Robot::stop`], so the stop goes out.
 const STOP_CYCLES: i64 = 10;
 
 /// A robot driver whose socket the link can wait on, so that each message of the controller
-/// is answered as soon as it arrives.
-pub trait RealtimeRobot: Robot {
+/// is answered as soon as it arrives. It moves to the robot's thread.
+pub trait RealtimeRobot: Robot + Send {
     /// Waits up to `timeout` for a message, without reading it; whether one is there.
     fn wait_readable(&self, timeout: Duration) -> Result<bool, DeviceError>;
 }
+
+/// A tracker driver the link can poll from the tracker's thread.
+pub type RealtimeTracker = Box<dyn Tracker + Send>;
 
 impl RealtimeRobot for RsiServer {
     fn wait_readable(&self, timeout: Duration) -> Result<bool, DeviceError> {
@@ -116,32 +129,151 @@ pub enum RealtimeError {
     NoRobot(f64),
 }
 
+/// A device's error other than a malformed message, kept for the report: which device, when
+/// (link time) and what. Formatted only when asked for.
+type DeviceFault = (&'static str, TimeUs, DeviceError);
+
+/// The robot's slot: what its thread received and what the loop asked of it.
+#[derive(Default)]
+struct RobotSlot {
+    /// The newest state not yet taken by the loop (link time).
+    state: Option<Sample<RobotState>>,
+    /// The newest command not yet handed to the driver.
+    command: Option<RobotCommand>,
+    /// The loop asked the robot to stop.
+    stop: bool,
+    /// The link is being dropped: the thread ends.
+    quit: bool,
+    /// Messages the driver could not decode since the loop's last exchange.
+    malformed: u32,
+    error: Option<DeviceFault>,
+}
+
+/// The tracker's slot.
+#[derive(Default)]
+struct TrackerSlot {
+    frame: Option<TrackerFrame>,
+    quit: bool,
+    malformed: u32,
+    error: Option<DeviceFault>,
+}
+
+/// What one device's thread and the loop share.
+struct Shared<T> {
+    slot: Mutex<T>,
+    /// Signalled when a new value arrives.
+    arrived: Condvar,
+}
+
+impl<T: Default> Shared<T> {
+    fn new() -> Arc<Self> {
+        Arc::new(Self {
+            slot: Mutex::new(T::default()),
+            arrived: Condvar::new(),
+        })
+    }
+
+    /// The slot; a thread that panicked holding it leaves its last values, still usable.
+    fn lock(&self) -> MutexGuard<'_, T> {
+        self.slot.lock().unwrap_or_else(PoisonError::into_inner)
+    }
+}
+
+fn link_time(clock: Instant) -> TimeUs {
+    TimeUs(clock.elapsed().as_micros() as i64)
+}
+
+/// Counts a malformed message or keeps another error.
+fn note_error(device: &'static str, at: TimeUs, e: DeviceError) -> (u32, Option<DeviceFault>) {
+    match e {
+        DeviceError::Protocol(_) => (1, None),
+        other => (0, Some((device, at, other))),
+    }
+}
+
+/// The robot's thread: waits for each controller message and answers it with the loop's newest
+/// command (or the stop), until told to quit.
+fn serve_robot(mut robot: Box<dyn RealtimeRobot>, shared: Arc<Shared<RobotSlot>>, clock: Instant) {
+    let mut stopped = false;
+    loop {
+        let waited = robot.wait_readable(POLL_SLICE);
+        let now = link_time(clock);
+        let (command, stop) = {
+            let mut s = shared.lock();
+            if s.quit {
+                return;
+            }
+            (s.command.take(), s.stop)
+        };
+        let handed = if stop && !stopped {
+            stopped = true;
+            robot.stop(now)
+        } else {
+            match command {
+                Some(c) if !stopped => robot.servo(now, c),
+                _ => Ok(()),
+            }
+        };
+        let polled = robot.poll(now);
+        let mut s = shared.lock();
+        for e in [handed.err(), polled.as_ref().err().cloned()]
+            .into_iter()
+            .flatten()
+        {
+            let (malformed, error) = note_error("robot", now, e);
+            s.malformed += malformed;
+            s.error = error.or(s.error.take());
+        }
+        if let Ok(Some(state)) = polled {
+            s.state = Some(state);
+            shared.arrived.notify_all();
+        }
+        drop(s);
+        if waited.is_err() {
+            std::thread::sleep(POLL_SLICE);
+        }
+    }
+}
+
+/// The tracker's thread: polls the driver and keeps its newest frame, until told to quit.
+fn serve_tracker(mut tracker: RealtimeTracker, shared: Arc<Shared<TrackerSlot>>, clock: Instant) {
+    loop {
+        let now = link_time(clock);
+        let polled = tracker.poll(now);
+        let replaced = {
+            let mut s = shared.lock();
+            if s.quit {
+                return;
+            }
+            match polled {
+                Ok(Some(f)) => s.frame.replace(f),
+                Ok(None) => None,
+                Err(e) => {
+                    let (malformed, error) = note_error("tracker", now, e);
+                    s.malformed += malformed;
+                    s.error = error.or(s.error.take());
+                    None
+                }
+            }
+        };
+        // A frame the loop never took is freed here, not under the lock.
+        drop(replaced);
+        std::thread::sleep(TRACKER_POLL);
+    }
+}
+
 /// Real devices on the wall clock; see the [module documentation](self).
 pub struct Realtime {
-    robot: Box<dyn RealtimeRobot>,
-    tracker: Box<dyn Tracker>,
+    robot: Arc<Shared<RobotSlot>>,
+    tracker: Arc<Shared<TrackerSlot>>,
+    threads: Vec<JoinHandle<()>>,
+    robot_cycle_us: i64,
     clock: Instant,
     /// The link time of the loop's time zero (set by [`Self::begin`]).
     zero_us: i64,
-    robot_state: Option<Sample<RobotState>>,
-    /// When the robot's newest state arrived (link time).
-    robot_heard: TimeUs,
-    frame: Option<TrackerFrame>,
-    malformed: u32,
     spindle: Spindle,
     last_t: TimeUs,
     stats: RealtimeStats,
-    last_error: Option<String>,
-}
-
-/// `s` with its times moved `by_us` earlier.
-fn shifted<T: Clone>(s: &Sample<T>, by_us: i64) -> Sample<T> {
-    let m = TimeUs(s.measured_at().0 - by_us);
-    let r = TimeUs(s.received_at().0 - by_us);
-    match s.value() {
-        Some(v) => Sample::valid(v.clone(), m, r),
-        None => Sample::unusable(s.status(), m, r),
-    }
 }
 
 /// `f` with every time moved `by_us` earlier.
@@ -149,98 +281,73 @@ fn shifted_frame(mut f: TrackerFrame, by_us: i64) -> TrackerFrame {
     f.measured_at = TimeUs(f.measured_at.0 - by_us);
     f.received_at = TimeUs(f.received_at.0 - by_us);
     for m in &mut f.markers {
-        m.pose = shifted(&m.pose, by_us);
+        m.pose = m.pose.shifted(by_us);
     }
     f
 }
 
 impl Realtime {
-    /// The link over two connected drivers; its clock starts now. `spindle` models the drill.
-    pub fn new(robot: Box<dyn RealtimeRobot>, tracker: Box<dyn Tracker>, spindle: Spindle) -> Self {
+    /// The link over two connected drivers, each moved to its own thread; its clock starts now.
+    /// `spindle` models the drill.
+    pub fn new(robot: Box<dyn RealtimeRobot>, tracker: RealtimeTracker, spindle: Spindle) -> Self {
+        let clock = Instant::now();
+        let robot_cycle_us = robot.cycle_us();
+        let (robot_slot, tracker_slot) = (Shared::new(), Shared::new());
+        let threads = vec![
+            spawn("otodrill-robot", {
+                let s = robot_slot.clone();
+                move || serve_robot(robot, s, clock)
+            }),
+            spawn("otodrill-tracker", {
+                let s = tracker_slot.clone();
+                move || serve_tracker(tracker, s, clock)
+            }),
+        ];
         Self {
-            robot,
-            tracker,
-            clock: Instant::now(),
+            robot: robot_slot,
+            tracker: tracker_slot,
+            threads,
+            robot_cycle_us,
+            clock,
             zero_us: 0,
-            robot_state: None,
-            robot_heard: TimeUs(0),
-            frame: None,
-            malformed: 0,
             spindle,
             last_t: TimeUs(0),
             stats: RealtimeStats::default(),
-            last_error: None,
         }
     }
 
     /// The drivers' time now (the link's clock).
     fn link_now(&self) -> TimeUs {
-        TimeUs(self.clock.elapsed().as_micros() as i64)
+        link_time(self.clock)
     }
 
     pub fn stats(&self) -> RealtimeStats {
         self.stats
     }
 
-    /// The last error a driver reported other than a malformed message (a lost link, say).
-    pub fn last_error(&self) -> Option<&str> {
-        self.last_error.as_deref()
-    }
-
-    /// Polls both drivers once, keeping the newest robot state and tracker frame.
-    fn poll_devices(&mut self) {
-        let now = self.link_now();
-        match self.robot.poll(now) {
-            Ok(Some(s)) => {
-                self.robot_state = Some(s);
-                self.robot_heard = now;
-            }
-            Ok(None) => {}
-            Err(e) => self.device_error("robot", now, e),
-        }
-        match self.tracker.poll(now) {
-            Ok(Some(f)) => self.frame = Some(f),
-            Ok(None) => {}
-            Err(e) => self.device_error("tracker", now, e),
-        }
-    }
-
-    /// A driver's error: a protocol error counts as malformed (as on loopback), others are
-    /// kept for the report (the loop sees the silence itself).
-    fn device_error(&mut self, device: &str, now: TimeUs, e: DeviceError) {
-        match e {
-            DeviceError::Protocol(_) => {
-                self.malformed += 1;
-                self.stats.malformed += 1;
-            }
-            other => {
-                let at = TimeUs(now.0 - self.zero_us);
-                self.last_error = Some(format!("{device} at {at} of the loop's time: {other}"));
-            }
-        }
-    }
-
-    /// Services both devices until the link's clock reaches `until`, or `done` holds.
-    fn service_until(&mut self, until: TimeUs, done: impl Fn(&Self) -> bool) {
-        loop {
-            self.poll_devices();
-            let now = self.link_now();
-            if now >= until || done(self) {
-                return;
-            }
-            let slice = Duration::from_micros(until.since(now) as u64).min(POLL_SLICE);
-            if self.robot.wait_readable(slice).is_err() {
-                std::thread::sleep(slice);
-            }
-        }
+    /// The last error a driver reported other than a malformed message (a lost link, say), on
+    /// the loop's time.
+    pub fn last_error(&self) -> Option<String> {
+        let robot = self.robot.lock().error.clone();
+        let tracker = self.tracker.lock().error.clone();
+        let (device, at, e) = match (robot, tracker) {
+            (Some(r), Some(t)) => Some(if t.1 > r.1 { t } else { r }),
+            (r, t) => r.or(t),
+        }?;
+        let at = TimeUs(at.0 - self.zero_us);
+        Some(format!("{device} at {at} of the loop's time: {e}"))
     }
 
     /// Waits up to `timeout` for the robot's first state (the robot holds: no command is
     /// queued, so every answer is the protocol's hold).
     pub fn handshake(&mut self, timeout: Duration) -> Result<(), RealtimeError> {
-        let until = TimeUs(self.link_now().0 + timeout.as_micros() as i64);
-        self.service_until(until, |s| s.robot_state.is_some());
-        match self.robot_state {
+        let slot = self.robot.lock();
+        let (slot, _) = self
+            .robot
+            .arrived
+            .wait_timeout_while(slot, timeout, |s| s.state.is_none())
+            .unwrap_or_else(PoisonError::into_inner);
+        match slot.state {
             Some(_) => Ok(()),
             None => Err(RealtimeError::NoRobot(timeout.as_secs_f64())),
         }
@@ -251,9 +358,17 @@ impl Realtime {
     pub fn begin(&mut self) {
         self.zero_us = self.link_now().0;
         self.stats = RealtimeStats::default();
-        self.robot_state = None;
-        self.frame = None;
-        self.malformed = 0;
+        {
+            let mut r = self.robot.lock();
+            r.state = None;
+            r.malformed = 0;
+        }
+        let old = {
+            let mut t = self.tracker.lock();
+            t.malformed = 0;
+            t.frame.take()
+        };
+        drop(old);
     }
 
     /// The loop's time now (the link's clock before [`Self::begin`]).
@@ -261,15 +376,61 @@ impl Realtime {
         TimeUs(self.link_now().0 - self.zero_us)
     }
 
-    /// Stops the robot (RSI `<Stop>1</Stop>`, MXT `END`) and keeps answering the controller
-    /// for a few of its cycles so that the stop goes out.
+    /// Stops the robot (RSI `<Stop>1</Stop>`, MXT `END`): its thread sends the stop with the next
+    /// answer and keeps answering the controller for a few of its cycles so that it goes out.
     pub fn finish(&mut self) {
-        let now = self.link_now();
-        if let Err(e) = self.robot.stop(now) {
-            self.device_error("robot", now, e);
+        self.robot.lock().stop = true;
+        std::thread::sleep(Duration::from_micros(
+            (STOP_CYCLES * self.robot_cycle_us).max(0) as u64,
+        ));
+        self.quit();
+    }
+
+    /// Ends both devices' threads.
+    fn quit(&mut self) {
+        self.robot.lock().quit = true;
+        self.tracker.lock().quit = true;
+        for t in self.threads.drain(..) {
+            let _ = t.join();
         }
-        let until = TimeUs(now.0 + STOP_CYCLES * self.robot.cycle_us());
-        self.service_until(until, |_| false);
+    }
+
+    /// Sleeps until the link's clock reaches `due`.
+    fn sleep_until(&self, due: TimeUs) {
+        let left = due.since(self.link_now());
+        if left > 0 {
+            std::thread::sleep(Duration::from_micros(left as u64));
+        }
+    }
+
+    /// The robot's newest state, waiting up to one of its cycles for one when none has come;
+    /// and the malformed messages since the last exchange.
+    fn take_robot(&mut self) -> (Option<Sample<RobotState>>, u32) {
+        let mut slot = self.robot.lock();
+        if slot.state.is_none() {
+            self.stats.waited_for_robot += 1;
+            let grace = Duration::from_micros(self.robot_cycle_us.max(0) as u64);
+            slot = self
+                .robot
+                .arrived
+                .wait_timeout_while(slot, grace, |s| s.state.is_none())
+                .unwrap_or_else(PoisonError::into_inner)
+                .0;
+        }
+        (slot.state.take(), std::mem::take(&mut slot.malformed))
+    }
+}
+
+fn spawn(name: &str, f: impl FnOnce() + Send + 'static) -> JoinHandle<()> {
+    std::thread::Builder::new()
+        .name(name.into())
+        .spawn(f)
+        .expect("the operating system refused a device thread")
+}
+
+impl Drop for Realtime {
+    fn drop(&mut self) {
+        self.quit();
     }
 }
 
@@ -282,35 +443,35 @@ impl Link for Realtime {
     fn exchange(&mut self, t: TimeUs) -> Tap {
         let due = TimeUs(t.0 + self.zero_us);
         let late = self.link_now().since(due);
-        if late > self.robot.cycle_us() {
+        if late > self.robot_cycle_us {
             self.stats.late_cycles += 1;
             self.stats.max_late_us = self.stats.max_late_us.max(late);
         }
-        self.service_until(due, |_| false);
-        if self.robot_state.is_none() {
-            self.stats.waited_for_robot += 1;
-            let grace = TimeUs(self.link_now().0 + self.robot.cycle_us());
-            self.service_until(grace, |s| s.robot_state.is_some());
-        }
-        if self.robot_state.is_none() {
+        self.sleep_until(due);
+        let (robot, robot_malformed) = self.take_robot();
+        if robot.is_none() {
             self.stats.missed_handshakes += 1;
         }
+        let (frame, tracker_malformed) = {
+            let mut s = self.tracker.lock();
+            (s.frame.take(), std::mem::take(&mut s.malformed))
+        };
+        let malformed = robot_malformed + tracker_malformed;
+        self.stats.malformed += u64::from(malformed);
         self.last_t = t;
         Tap {
-            frame: self.frame.take().map(|f| shifted_frame(f, self.zero_us)),
-            robot: self.robot_state.take().map(|s| shifted(&s, self.zero_us)),
-            malformed: std::mem::take(&mut self.malformed),
+            frame: frame.map(|f| shifted_frame(f, self.zero_us)),
+            robot: robot.map(|s| s.shifted(self.zero_us)),
+            malformed,
         }
     }
 
     fn send(&mut self, t: TimeUs, command: &RobotCommand, spindle_on: bool) {
         self.spindle.set(t, spindle_on);
-        // A refused command (the link stopped or lost) leaves the robot holding; the loop sees
+        // The robot's thread hands it to the driver before it answers the controller next; a
+        // refused command (the link stopped or lost) leaves the robot holding, and the loop sees
         // the silent link next cycle.
-        let now = self.link_now();
-        if let Err(e) = self.robot.servo(now, *command) {
-            self.device_error("robot", now, e);
-        }
+        self.robot.lock().command = Some(*command);
     }
 
     fn spindle_at_speed(&mut self) -> bool {
@@ -338,10 +499,12 @@ mod tests {
     #[test]
     fn shifting_keeps_the_value_and_the_status() {
         let v = Sample::valid(3.0, TimeUs(5_000), TimeUs(6_000));
-        let s = shifted(&v, 1_000);
-        assert_eq!(s, Sample::valid(3.0, TimeUs(4_000), TimeUs(5_000)));
+        assert_eq!(
+            v.shifted(1_000),
+            Sample::valid(3.0, TimeUs(4_000), TimeUs(5_000))
+        );
         let m: Sample<f64> = Sample::unusable(Status::OutOfVolume, TimeUs(5), TimeUs(6));
-        assert_eq!(shifted(&m, 10).status(), Status::OutOfVolume);
-        assert_eq!(shifted(&m, 10).measured_at(), TimeUs(-5));
+        assert_eq!(m.shifted(10).status(), Status::OutOfVolume);
+        assert_eq!(m.shifted(10).measured_at(), TimeUs(-5));
     }
 }

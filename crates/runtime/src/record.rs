@@ -39,6 +39,7 @@ use serde::de::DeserializeOwned;
 
 use crate::cycle::{ControlLoop, Inputs, LoopConfig, Outputs, Setup};
 use crate::hmi::HmiInput;
+use crate::link::Tap;
 use crate::procedure::Procedure;
 use crate::safety::BadLimit;
 
@@ -88,8 +89,9 @@ pub enum RecordError {
 /// Where the control cycle hands each cycle to be recorded: a [`Recorder`] writes it at once
 /// (virtual time), a [`RecorderThread`] queues it for its own thread (real time).
 pub trait CycleRecorder {
-    /// Records one cycle: what [`ControlLoop::cycle`] was given and what it returned.
-    fn cycle(&mut self, inputs: &Inputs, outputs: &Outputs) -> Result<(), RecordError>;
+    /// Records one cycle: what [`ControlLoop::cycle`] was given (moved here: the frame is not
+    /// copied) and what it returned.
+    fn cycle(&mut self, inputs: RecordedInputs, outputs: &Outputs) -> Result<(), RecordError>;
 }
 
 /// The first message: everything [`ControlLoop::new`] takes.
@@ -101,9 +103,10 @@ struct Start {
     procedure: Procedure,
 }
 
-/// [`Inputs`] as they come back from the log, owning what `Inputs` borrows.
+/// [`Inputs`] owning what `Inputs` borrows: as the loop hands them to the recorder and as they
+/// come back from the log.
 #[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
-pub(crate) struct RecordedInputs {
+pub struct RecordedInputs {
     now: TimeUs,
     frame: Option<TrackerFrame>,
     robot: Option<Sample<RobotState>>,
@@ -113,8 +116,21 @@ pub(crate) struct RecordedInputs {
 }
 
 impl RecordedInputs {
+    /// The inputs of the cycle at `now`: what the devices delivered (`tap`, moved) and the
+    /// operator's and spindle's state.
+    pub fn taken(now: TimeUs, tap: Tap, hmi: HmiInput, spindle_at_speed: bool) -> Self {
+        Self {
+            now,
+            frame: tap.frame,
+            robot: tap.robot,
+            malformed: tap.malformed,
+            hmi,
+            spindle_at_speed,
+        }
+    }
+
     /// A copy of `i` that owns its frame and state.
-    pub(crate) fn of(i: &Inputs) -> Self {
+    pub fn of(i: &Inputs) -> Self {
         Self {
             now: i.now,
             frame: i.frame.cloned(),
@@ -125,7 +141,12 @@ impl RecordedInputs {
         }
     }
 
-    fn as_inputs(&self) -> Inputs<'_> {
+    /// The cycle's time.
+    pub fn now(&self) -> TimeUs {
+        self.now
+    }
+
+    pub fn as_inputs(&self) -> Inputs<'_> {
         Inputs {
             now: self.now,
             frame: self.frame.as_ref(),
@@ -296,8 +317,8 @@ fn nanos(t: TimeUs) -> Result<u64, RecordError> {
 }
 
 impl CycleRecorder for Recorder {
-    fn cycle(&mut self, inputs: &Inputs, outputs: &Outputs) -> Result<(), RecordError> {
-        self.cycle_owned(&RecordedInputs::of(inputs), outputs)
+    fn cycle(&mut self, inputs: RecordedInputs, outputs: &Outputs) -> Result<(), RecordError> {
+        self.cycle_owned(&inputs, outputs)
     }
 }
 

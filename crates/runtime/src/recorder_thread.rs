@@ -11,7 +11,7 @@ use std::thread::JoinHandle;
 
 use otodrill_devices::TimeUs;
 
-use crate::cycle::{Inputs, Outputs};
+use crate::cycle::Outputs;
 use crate::record::{CycleRecorder, RecordError, RecordedInputs, Recorder};
 
 /// Cycles the channel holds: about 50 s of Hannover's 12 ms cycle.
@@ -112,23 +112,24 @@ impl RecorderThread {
 }
 
 impl CycleRecorder for RecorderThread {
-    fn cycle(&mut self, inputs: &Inputs, outputs: &Outputs) -> Result<(), RecordError> {
+    fn cycle(&mut self, inputs: RecordedInputs, outputs: &Outputs) -> Result<(), RecordError> {
         if self.failed.load(Ordering::Relaxed) {
             return Err(RecordError::WriterStopped);
         }
         let Some(tx) = &self.tx else {
             return Err(RecordError::WriterStopped);
         };
+        let now = inputs.now();
         let m = Message {
             gap: self.pending_gap,
-            inputs: RecordedInputs::of(inputs),
+            inputs,
             outputs: *outputs,
         };
         match tx.try_send(m) {
             Ok(()) => self.pending_gap = None,
             Err(TrySendError::Full(_)) => {
                 self.dropped += 1;
-                let (from, n) = self.pending_gap.unwrap_or((inputs.now, 0));
+                let (from, n) = self.pending_gap.unwrap_or((now, 0));
                 self.pending_gap = Some((from, n + 1));
             }
             Err(TrySendError::Disconnected(_)) => return Err(RecordError::WriterStopped),

@@ -15,7 +15,7 @@ use crate::cycle::{ControlLoop, Inputs, LoopConfig, LoopMarkers, Outputs};
 use crate::hmi::{Operator, Script, ScriptSegment};
 use crate::link::{Link, Observer};
 use crate::procedure::State;
-use crate::record::CycleRecorder;
+use crate::record::{CycleRecorder, RecordedInputs};
 use crate::safety::SafetyLimits;
 
 /// The share of the step limits' largest acceleration taken as the fusion's process noise.
@@ -201,7 +201,8 @@ pub fn run(
             spindle_at_speed,
         };
         let out = lp.cycle(&inputs);
-        if let Some(Err(e)) = recorder.as_mut().map(|r| r.cycle(&inputs, &out)) {
+        let recorded = || RecordedInputs::taken(t, tap, hmi, spindle_at_speed);
+        if let Some(Err(e)) = recorder.as_mut().map(|r| r.cycle(recorded(), &out)) {
             s.record_error = Some(e.to_string());
             recorder = None;
         }

@@ -14,6 +14,7 @@
 
 pub mod dtrack;
 pub mod faults;
+pub mod latency;
 pub mod link;
 pub mod lockstep;
 pub mod melfa;
@@ -22,4 +23,5 @@ pub mod pose;
 pub mod rsi;
 pub mod script;
 pub mod seam;
+pub mod serve;
 pub mod truth;

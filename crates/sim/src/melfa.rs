@@ -24,7 +24,9 @@ use otodrill_protocols::mxt::{
 
 use crate::seam::RobotTruth;
 use otodrill_drivers::rsi::motion::{apply_increment, clamp_increment, increment_between, split6};
-use otodrill_drivers::udp::recv_datagram;
+use otodrill_drivers::udp::{recv_datagram, wait_readable};
+
+use crate::latency::ReplyLatency;
 
 /// Settings of the simulated controller.
 #[derive(Debug, Clone, PartialEq)]
@@ -115,6 +117,9 @@ pub struct MelfaSim<T> {
     commanded: Option<Isometry3<f64>>,
     stats: MelfaSimStats,
     last_error: Option<MxtError>,
+    /// When the current monitor packet left.
+    sent_at: Option<Instant>,
+    latency: ReplyLatency,
     buf: [u8; 512],
 }
 
@@ -143,6 +148,8 @@ impl<T: RobotTruth> MelfaSim<T> {
             commanded: None,
             stats: MelfaSimStats::default(),
             last_error: None,
+            sent_at: None,
+            latency: ReplyLatency::default(),
             buf: [0; 512],
         })
     }
@@ -153,6 +160,11 @@ impl<T: RobotTruth> MelfaSim<T> {
 
     pub fn state(&self) -> MelfaSimState {
         self.state
+    }
+
+    /// How long the workstation took to answer, over [`Self::run_realtime`].
+    pub fn latency(&self) -> &ReplyLatency {
+        &self.latency
     }
 
     pub fn stats(&self) -> MelfaSimStats {
@@ -195,7 +207,7 @@ impl<T: RobotTruth> MelfaSim<T> {
 
     /// One link cycle at `now`: read commands, move toward the target, send the monitor packet.
     pub fn step(&mut self, now: TimeUs) -> MelfaSimState {
-        self.read_commands();
+        self.read_commands(false);
         if self.state != MelfaSimState::Running {
             return self.state;
         }
@@ -240,7 +252,9 @@ impl<T: RobotTruth> MelfaSim<T> {
         self.state
     }
 
-    fn read_commands(&mut self) {
+    /// Reads the commands waiting; `timed`: each has just arrived and the first answer to a
+    /// monitor packet counts for the latency.
+    fn read_commands(&mut self, timed: bool) {
         while let Ok(Some((n, from))) = recv_datagram(&self.socket, &mut self.buf) {
             if self.peer.is_some_and(|p| p != from) {
                 self.stats.foreign += 1;
@@ -264,6 +278,9 @@ impl<T: RobotTruth> MelfaSim<T> {
             };
             self.peer = Some(from);
             self.stats.commands += 1;
+            if let Some(sent) = self.sent_at.filter(|_| timed && !self.answered) {
+                self.latency.record(sent.elapsed());
+            }
             self.answered = true;
             if self.state == MelfaSimState::Waiting {
                 self.state = MelfaSimState::Running;
@@ -331,6 +348,7 @@ impl<T: RobotTruth> MelfaSim<T> {
             self.stats.sent += 1;
         }
         self.c_count = self.c_count.wrapping_add(1);
+        self.sent_at = Some(Instant::now());
         self.sent_one = true;
         self.answered = false;
     }
@@ -351,9 +369,20 @@ impl<T: RobotTruth> MelfaSim<T> {
             next += cycle;
             let now = Instant::now();
             if next > now {
-                std::thread::sleep(next - now);
+                self.read_commands_until(next);
             } else {
                 next = now;
+            }
+        }
+    }
+
+    /// Until `deadline`, reads each command the moment it arrives, so its latency is measured.
+    fn read_commands_until(&mut self, deadline: Instant) {
+        while let Some(left) = deadline.checked_duration_since(Instant::now()) {
+            match wait_readable(&self.socket, left) {
+                Ok(true) => self.read_commands(true),
+                Ok(false) => return,
+                Err(_) => return std::thread::sleep(left),
             }
         }
     }

@@ -29,7 +29,9 @@ use crate::seam::RobotTruth;
 use otodrill_drivers::rsi::motion::{
     apply_increment, clamp_increment, increment_between, increment6,
 };
-use otodrill_drivers::udp::recv_datagram;
+use otodrill_drivers::udp::{recv_datagram, wait_readable};
+
+use crate::latency::ReplyLatency;
 
 /// How the RSI `Timeout` limit counts late replies. No public source says whether RSI 3.x and
 /// later count them consecutively or since `RSI_ON`, so both are offered.
@@ -155,6 +157,9 @@ pub struct RsiSim<T> {
     stats: RsiSimStats,
     last_error: Option<RsiError>,
     last_correction: Option<KukaPose>,
+    /// When the current `<Rob>` left.
+    sent_at: Option<Instant>,
+    latency: ReplyLatency,
     inbuf: [u8; 4096],
     outbuf: [u8; MAX_DATAGRAM],
 }
@@ -198,6 +203,8 @@ impl<T: RobotTruth> RsiSim<T> {
             stats: RsiSimStats::default(),
             last_error: None,
             last_correction: None,
+            sent_at: None,
+            latency: ReplyLatency::default(),
             inbuf: [0; 4096],
             outbuf: [0; MAX_DATAGRAM],
         })
@@ -209,6 +216,11 @@ impl<T: RobotTruth> RsiSim<T> {
 
     pub fn state(&self) -> SimState {
         self.state
+    }
+
+    /// How long the workstation took to answer, over [`Self::run_realtime`].
+    pub fn latency(&self) -> &ReplyLatency {
+        &self.latency
     }
 
     pub fn stats(&self) -> RsiSimStats {
@@ -253,7 +265,7 @@ impl<T: RobotTruth> RsiSim<T> {
 
     /// One controller cycle at `now`: judge the replies to the last `<Rob>`, then send the next.
     pub fn step(&mut self, now: TimeUs) -> SimState {
-        self.read_replies();
+        self.read_replies(false);
         if self.state != SimState::Running {
             return self.state;
         }
@@ -277,7 +289,8 @@ impl<T: RobotTruth> RsiSim<T> {
         self.state
     }
 
-    fn read_replies(&mut self) {
+    /// Reads the replies waiting; `timed`: each has just arrived and its latency counts.
+    fn read_replies(&mut self, timed: bool) {
         while let Ok(Some((n, from))) = recv_datagram(&self.socket, &mut self.inbuf) {
             if from != self.target {
                 self.stats.foreign += 1;
@@ -307,6 +320,9 @@ impl<T: RobotTruth> RsiSim<T> {
                 continue;
             }
             self.answered = true;
+            if let Some(sent) = self.sent_at.filter(|_| timed) {
+                self.latency.record(sent.elapsed());
+            }
             if sen.stop == Some(true) {
                 self.state = SimState::Stopped(StopReason::StopRequested);
                 continue;
@@ -387,6 +403,7 @@ impl<T: RobotTruth> RsiSim<T> {
             self.stats.sent += 1;
         }
         self.awaiting = Some(ipoc);
+        self.sent_at = Some(Instant::now());
         self.answered = false;
         self.ipoc = self.ipoc.wrapping_add(self.config.ipoc_step);
     }
@@ -408,9 +425,20 @@ impl<T: RobotTruth> RsiSim<T> {
             next += cycle;
             let now = Instant::now();
             if next > now {
-                std::thread::sleep(next - now);
+                self.read_replies_until(next);
             } else {
                 next = now;
+            }
+        }
+    }
+
+    /// Until `deadline`, reads each reply the moment it arrives, so its latency is measured.
+    fn read_replies_until(&mut self, deadline: Instant) {
+        while let Some(left) = deadline.checked_duration_since(Instant::now()) {
+            match wait_readable(&self.socket, left) {
+                Ok(true) => self.read_replies(true),
+                Ok(false) => return,
+                Err(_) => return std::thread::sleep(left),
             }
         }
     }

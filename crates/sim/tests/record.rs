@@ -6,13 +6,12 @@ use std::path::Path;
 
 use otodrill_devices::{RobotCommand, TimeUs};
 use otodrill_formats::mcap;
-use otodrill_runtime::cycle::Inputs;
 use otodrill_runtime::cycle::{ControlLoop, Outputs};
 use otodrill_runtime::hmi::{HmiInput, Operator};
 use otodrill_runtime::procedure::State;
 use otodrill_runtime::record::{
-    CycleRecorder, GainOverrides, INPUTS_TOPIC, OUTPUTS_TOPIC, RecordError, Recorder, START_TOPIC,
-    replay,
+    CycleRecorder, GainOverrides, INPUTS_TOPIC, OUTPUTS_TOPIC, RecordError, RecordedInputs,
+    Recorder, START_TOPIC, replay,
 };
 use otodrill_runtime::recorder_thread::RecorderThread;
 use otodrill_runtime::virtual_time::{run, steady_operator};
@@ -203,12 +202,12 @@ fn a_replay_stops_at_the_first_gap_and_says_so() {
     // 300 cycles, the recorder missing cycles 100 to 109.
     struct Gappy<'a>(&'a mut Recorder, u64);
     impl CycleRecorder for Gappy<'_> {
-        fn cycle(&mut self, i: &Inputs, o: &Outputs) -> Result<(), RecordError> {
+        fn cycle(&mut self, i: RecordedInputs, o: &Outputs) -> Result<(), RecordError> {
             self.1 += 1;
             match self.1 {
                 101..=110 => Ok(()),
                 111 => {
-                    self.0.gap(TimeUs(i.now.0 - 10 * 12_000), 10)?;
+                    self.0.gap(TimeUs(i.now().0 - 10 * 12_000), 10)?;
                     self.0.cycle(i, o)
                 }
                 _ => self.0.cycle(i, o),

@@ -13,9 +13,11 @@ use std::time::Duration;
 use anyhow::{Context, bail};
 use otodrill_algorithms::trajectory::Channel;
 use otodrill_devices::TimeUs;
+use otodrill_drivers::igtl::{IgtlServer, ServerConfig};
 use otodrill_formats::system::SystemConfig;
 use otodrill_runtime::connect;
 use otodrill_runtime::cycle::ControlLoop;
+use otodrill_runtime::igtl_stream::{self, IgtlThread, LoopView, StreamStats, Streamed, Watched};
 use otodrill_runtime::realtime::{Realtime, Spindle};
 use otodrill_runtime::record::{CycleRecorder, Recorder};
 use otodrill_runtime::recorder_thread::{self, RecorderThread, RecordingStats};
@@ -27,7 +29,6 @@ use serde_json::{Value, json};
 
 use super::run_inputs::{self, GuidedArgs};
 use super::run_operator::{Interruptible, catch_interrupts, operator, parse_operator};
-use super::run_stream::{Streamed, Watched, bind_igtl};
 use crate::output;
 
 #[derive(clap::Args)]
@@ -69,12 +70,13 @@ pub struct Args {
     #[arg(long)]
     calibration: Vec<PathBuf>,
     /// The robot: kuka-rsi://LISTEN_ADDR:PORT (we are the RSI server) or melfa://ROBOT:PORT.
+    /// Default: the system file's robot.url.
     #[arg(long)]
-    robot: String,
+    robot: Option<String>,
     /// The tracker: dtrack://LISTEN_ADDR:PORT, ndi-tcp://HOST:PORT or
-    /// ndi-serial:///dev/ttyUSB0?baud=115200.
+    /// ndi-serial:///dev/ttyUSB0?baud=115200. Default: the system file's tracker.url.
     #[arg(long)]
-    tracker: String,
+    tracker: Option<String>,
     /// script:SPEED_MM_S or keyboard.
     #[arg(long, default_value = "keyboard")]
     operator: String,
@@ -118,6 +120,15 @@ fn seconds(what: &str, s: f64) -> anyhow::Result<Duration> {
     Ok(Duration::from_secs_f64(s))
 }
 
+/// The OpenIGTLink server, bound before the devices connect (a port in use fails early), on
+/// its own thread.
+fn bind_igtl(listen: &str) -> anyhow::Result<IgtlThread> {
+    let server = IgtlServer::bind(listen, ServerConfig::default())
+        .map_err(|e| anyhow::anyhow!("OpenIGTLink server: {e}"))?;
+    eprintln!("run: OpenIGTLink on {}", server.local_addr()?);
+    Ok(IgtlThread::spawn(server, igtl_stream::DEFAULT_CAPACITY))
+}
+
 fn say(line: &str) {
     eprintln!("run: {line}");
 }
@@ -133,7 +144,7 @@ fn made(v: impl serde::Serialize, made_here: bool) -> Value {
 fn summary(
     s: &RunSummary,
     lp: &ControlLoop,
-    link: &Streamed,
+    (link, stream): (&Realtime, Option<StreamStats>),
     r: &SetupResult,
     (recording, written): (&Path, RecordingStats),
 ) -> Value {
@@ -182,9 +193,10 @@ fn summary(
         "drill_calibration": drill,
         "hand_eye": made(h, r.hand_eye_made),
         "rob_T_base": base,
-        "link": link.link.stats(),
-        "last_device_error": link.link.last_error(),
-        "igtl_messages_sent": link.stream.as_ref().map(|s| s.server.sent()),
+        "link": link.stats(),
+        "last_device_error": link.last_error(),
+        "igtl_messages_sent": stream.map(|s| s.sent),
+        "igtl_dropped_frames": stream.map(|s| s.dropped),
     })
 }
 
@@ -217,15 +229,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     plan.static_us = seconds("static-s", a.static_s)?.as_micros() as i64;
 
     let spindle = Spindle::new(seconds("spin-up-s", a.spin_up_s)?.as_micros() as i64);
-    let robot = connect::robot(&a.robot, &cfg).context("--robot")?;
-    let tracker = connect::tracker(&a.tracker, &cfg).context("--tracker")?;
+    let robot_url = connect::robot_url(a.robot.as_deref(), &cfg)?;
+    let tracker_url = connect::tracker_url(a.tracker.as_deref(), &cfg)?;
+    let robot = connect::robot(&robot_url, &cfg).context("--robot")?;
+    let tracker = connect::tracker(&tracker_url, &cfg).context("--tracker")?;
     let mut igtl = match a.igtl_port {
         Some(port) => Some(bind_igtl(&format!("{}:{port}", a.igtl_host))?),
         None => None,
     };
     let mut link = Realtime::new(robot, tracker, spindle);
     link.handshake(seconds("connect-timeout-s", a.connect_timeout_s)?)
-        .with_context(|| format!("waiting for the robot at {}", a.robot))?;
+        .with_context(|| format!("waiting for the robot at {robot_url}"))?;
     say("the robot answers and holds; the set-up begins");
     let result = {
         let mut watched = Watched::new(&mut link, igtl.as_mut(), &cfg);
@@ -238,11 +252,16 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let mut lp = drill::control_loop(config, &plan.roles, &result, channel, frames, TimeUs(0))?;
     let recorder = Recorder::create(&recording, lp.config(), lp.setup(), lp.procedure())?;
     let mut recorder = RecorderThread::spawn(recorder, recorder_thread::DEFAULT_CAPACITY);
-    let pat_t_img = result.registration.matrix.inverse();
-    let mut streamed = Streamed::new(link, igtl, &plan.roles, &pat_t_img, &result, &trajectory);
+    let view = LoopView {
+        markers: plan.roles.loop_markers(),
+        tool_t_tcp: result.drill.tool_t_tcp,
+        pat_t_img: result.registration.matrix.inverse(),
+    };
+    let mut streamed = Streamed::new(link, igtl, view, &trajectory);
     let mut keys_or_script = operator(&spec)?;
     eprintln!("run: {} frames recorded; the loop runs", frames.len());
-    streamed.begin();
+    streamed.link.begin();
+    streamed.rezero();
     let mut op = Interruptible {
         op: keys_or_script.as_mut(),
         interrupted: catch_interrupts()?,
@@ -257,10 +276,17 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     );
     // The terminal is restored before the robot is told to stop.
     drop(keys_or_script);
-    streamed.link.finish();
+    let (mut link, stream) = streamed.finish();
+    link.finish();
     let finished = recorder.finish();
     let stats = finished.as_ref().ok().copied().unwrap_or_default();
-    output::print(&summary(&s, &lp, &streamed, &result, (&recording, stats)))?;
+    output::print(&summary(
+        &s,
+        &lp,
+        (&link, stream),
+        &result,
+        (&recording, stats),
+    ))?;
     finished.context("finishing the recording")?;
     if let Some(e) = &s.record_error {
         bail!("the recording stopped early: {e}");

@@ -19,21 +19,15 @@
 //! `{"channels": [{"trajectory", "target_error_mm", "axis_error_mm",
 //! "max_lateral_deviation_mm", "max_depth_beyond_target_mm"}]}`.
 
-use std::net::{SocketAddr, ToSocketAddrs};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Context;
-use otodrill_devices::MarkerId;
 use otodrill_devices::TimeUs;
 use otodrill_experiments::setup::{LONG_BIT_MM, SHORT_BIT_MM};
-use otodrill_formats::system::{CorrectionMode, RobotKind, SystemConfig, ToolRole, TrackerKind};
-use otodrill_protocols::rsi::CorrectionMode as RsiMode;
-use otodrill_sim::dtrack::{DtrackSim, DtrackSimConfig};
-use otodrill_sim::melfa::{MelfaSim, MelfaSimConfig};
-use otodrill_sim::ndi::{NdiDevice, NdiDeviceConfig, NdiSim, geometry_of};
-use otodrill_sim::rsi::{RsiSim, RsiSimConfig};
+use otodrill_formats::system::{SystemConfig, ToolRole};
+use otodrill_sim::serve;
 use otodrill_sim::truth::drilled;
 use otodrill_world::assistant::{Assistant, DrillCalibration};
 use otodrill_world::phantom::{Block, absolute_block_from, lateral_block_from};
@@ -77,68 +71,6 @@ pub struct Args {
     /// The two-bit calibration's bits, SHORT,LONG in mm (Hannover).
     #[arg(long, value_delimiter = ',', default_values_t = [SHORT_BIT_MM, LONG_BIT_MM])]
     bit_lengths_mm: Vec<f64>,
-}
-
-fn addr(s: &str) -> anyhow::Result<SocketAddr> {
-    s.to_socket_addrs()?
-        .next()
-        .with_context(|| format!("{s:?} resolves to nothing"))
-}
-
-/// Runs the robot simulator of `cfg` on `world` until `stop`.
-fn robot(
-    cfg: &SystemConfig,
-    world: SharedWorld,
-    to: &str,
-    stop: Arc<AtomicBool>,
-    d: Option<Duration>,
-) -> anyhow::Result<std::thread::JoinHandle<()>> {
-    let cycle_us = (cfg.robot.link_cycle_ms.unwrap_or(cfg.robot.cycle_ms) * 1e3).round() as i64;
-    match cfg.robot.kind {
-        RobotKind::KukaRsi => {
-            let mode = match cfg.robot.correction_mode {
-                Some(CorrectionMode::Absolute) => RsiMode::Absolute,
-                _ => RsiMode::Relative,
-            };
-            let target = addr(to)?;
-            let bind: SocketAddr = if target.ip().is_loopback() {
-                "127.0.0.1:0".parse()?
-            } else {
-                "0.0.0.0:0".parse()?
-            };
-            let config = RsiSimConfig {
-                cycle_us,
-                mode,
-                ..RsiSimConfig::default()
-            };
-            let mut sim = RsiSim::new(bind, target, config, world)
-                .map_err(|e| anyhow::anyhow!("RSI simulator: {e}"))?;
-            println!(
-                "robot {}",
-                sim.local_addr().map_err(|e| anyhow::anyhow!("{e}"))?
-            );
-            Ok(std::thread::spawn(move || {
-                let end = sim.run_realtime(d, &stop);
-                eprintln!("robot: {end:?}");
-            }))
-        }
-        RobotKind::MelfaMxt => {
-            let config = MelfaSimConfig {
-                cycle_us,
-                ..MelfaSimConfig::default()
-            };
-            let mut sim = MelfaSim::bind(addr(to)?, config, world)
-                .map_err(|e| anyhow::anyhow!("MELFA simulator: {e}"))?;
-            println!(
-                "robot {}",
-                sim.local_addr().map_err(|e| anyhow::anyhow!("{e}"))?
-            );
-            Ok(std::thread::spawn(move || {
-                let end = sim.run_realtime(d, &stop);
-                eprintln!("robot: {end:?}");
-            }))
-        }
-    }
 }
 
 fn block(cfg: &SystemConfig, p: Phantom) -> Block {
@@ -199,32 +131,28 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, stop.clone()).context("installing the signal handlers")?;
     }
-    let robot = robot(&cfg, world.clone(), &a.robot, stop.clone(), d)?;
-    let ids: Vec<MarkerId> = cfg.tools.iter().map(|t| MarkerId(t.name.clone())).collect();
-    let rate = cfg.tracker.rate_hz;
-    match cfg.tracker.kind {
-        TrackerKind::Dtrack => {
-            let mut sim = DtrackSim::new(
-                &a.tracker,
-                DtrackSimConfig::new(ids, rate),
-                Box::new(world.clone()),
-            )?;
-            println!("tracker {}", sim.target());
-            sim.run(&stop, d)?;
-        }
-        TrackerKind::Ndi => {
-            let config = NdiDeviceConfig::split(&ids, 0, rate).with_geometry(geometry_of(&cfg));
-            let device = NdiDevice::new(config, Box::new(world.clone()));
-            let mut sim = NdiSim::tcp(&a.tracker, device)
-                .with_context(|| format!("listen on {}", a.tracker))?;
-            println!("tracker {}", sim.address());
-            sim.run(&stop, d)?;
-        }
-    }
+    let robot = serve::robot(&cfg, world.clone(), &a.robot, stop.clone(), d)?;
+    println!("robot {}", robot.address);
+    let tracker = serve::tracker(&cfg, world.clone(), &a.tracker, stop.clone(), d)?;
+    println!("tracker {}", tracker.address);
+    let tracked = tracker.thread.join();
     stop.store(true, Ordering::Relaxed);
-    robot
+    let end = robot
+        .thread
         .join()
         .map_err(|_| anyhow::anyhow!("the robot simulator panicked"))?;
+    eprintln!("robot: {}", end.state);
+    let l = end.latency;
+    if let (Some(median), Some(p99), Some(max)) = (l.median_us, l.p99_us, l.max_us) {
+        eprintln!(
+            "robot: the workstation answered {} messages: median {median} us, p99 {p99} us, \
+             max {max} us",
+            l.replies
+        );
+    }
+    tracked
+        .map_err(|_| anyhow::anyhow!("the tracker simulator panicked"))?
+        .context("tracker simulator")?;
     print_drilled(&world)
 }
 

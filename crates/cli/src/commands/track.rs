@@ -24,7 +24,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::Context;
 use otodrill_devices::{DeviceError, Status, TimeUs, Tracker};
 use otodrill_drivers::dtrack::{DtrackConfig, DtrackTracker};
-use otodrill_drivers::igtl::{IgtlServer, ServerConfig, status_message};
+use otodrill_drivers::igtl::{IgtlServer, ServerConfig, plus_name, status_message};
 use otodrill_drivers::ndi::{FaultLog, NdiConfig, NdiTracker, RomTool};
 use otodrill_drivers::url::DeviceUrl;
 use otodrill_formats::poses::{CsvLayout, TimedPose, write_poses};
@@ -120,19 +120,6 @@ pub fn read_names(path: &std::path::Path) -> anyhow::Result<BTreeMap<String, Str
         }
     }
     Ok(names)
-}
-
-/// A system-file tool name as a PLUS frame name: `robot-base` -> `RobotBase`.
-pub fn plus_name(name: &str) -> String {
-    name.split(|c: char| !c.is_ascii_alphanumeric())
-        .filter(|p| !p.is_empty())
-        .map(|p| {
-            let mut c = p.chars();
-            c.next().map_or(String::new(), |f| {
-                f.to_ascii_uppercase().to_string() + c.as_str()
-            })
-        })
-        .collect()
 }
 
 /// What a system file contributes: tracker rate and latency, names, ROM files.

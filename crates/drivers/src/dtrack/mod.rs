@@ -115,7 +115,7 @@ impl DtrackTracker {
 
     /// Blocks up to `timeout` until a datagram is waiting, without consuming it.
     pub fn wait_readable(&self, timeout: std::time::Duration) -> Result<bool, DeviceError> {
-        crate::rsi::wait_readable(&self.socket, timeout)
+        crate::udp::wait_readable(&self.socket, timeout)
     }
 
     pub fn faults(&self) -> &FaultLog {

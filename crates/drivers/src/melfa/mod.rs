@@ -173,7 +173,7 @@ impl MelfaDriver {
     }
 
     pub fn wait_readable(&self, timeout: Duration) -> Result<bool, DeviceError> {
-        crate::rsi::wait_readable(&self.socket, timeout)
+        crate::udp::wait_readable(&self.socket, timeout)
     }
 
     /// Sends the first packet if due, then reads and answers every monitor packet that arrived.

@@ -25,8 +25,7 @@
 pub mod motion;
 
 use crate::robot_poll::outcome;
-use crate::udp::recv_datagram;
-use std::io::ErrorKind;
+use crate::udp::{recv_datagram, wait_readable};
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::time::Duration;
 
@@ -376,29 +375,6 @@ fn state_of(rob: &Rob) -> Option<RobotState> {
             .unwrap_or([0.0; 6]),
         cycle: rob.ipoc.value(),
     })
-}
-
-/// Blocks up to `timeout` until `socket` (non-blocking) has a datagram, without consuming it.
-pub(crate) fn wait_readable(socket: &UdpSocket, timeout: Duration) -> Result<bool, DeviceError> {
-    let timeout = timeout.max(Duration::from_micros(1));
-    socket.set_nonblocking(false).map_err(io_err)?;
-    socket.set_read_timeout(Some(timeout)).map_err(io_err)?;
-    let mut byte = [0u8; 1];
-    let ready = match socket.peek_from(&mut byte) {
-        Ok(_) => Ok(true),
-        Err(e)
-            if matches!(
-                e.kind(),
-                ErrorKind::WouldBlock | ErrorKind::TimedOut | ErrorKind::Interrupted
-            ) =>
-        {
-            Ok(false)
-        }
-        // A pending socket error (e.g. ICMP): readable, the next read reports it.
-        Err(_) => Ok(true),
-    };
-    socket.set_nonblocking(true).map_err(io_err)?;
-    ready
 }
 
 impl Robot for RsiServer {
