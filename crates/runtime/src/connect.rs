@@ -11,9 +11,10 @@
 //!
 //! Adding a device is a driver and one arm here (docs/adding-a-device.md).
 
+use otodrill_devices::Tracker;
 use otodrill_drivers::dtrack::{DtrackConfig, DtrackTracker};
 use otodrill_drivers::melfa::{MelfaConfig, MelfaDriver};
-use otodrill_drivers::ndi::{NdiConfig, NdiTracker, RomTool};
+use otodrill_drivers::ndi::{FaultLog, NdiConfig, NdiTracker, RomTool};
 use otodrill_drivers::rsi::{RsiConfig, RsiServer};
 use otodrill_drivers::url::{DeviceUrl, UrlError};
 use otodrill_formats::system::{CorrectionMode, RobotKind, SystemConfig, TrackerId, TrackerKind};
@@ -111,40 +112,201 @@ fn link_cycle_us(cfg: &SystemConfig) -> i64 {
     (cfg.robot.link_cycle_ms.unwrap_or(cfg.robot.cycle_ms) * 1e3).round() as i64
 }
 
-/// The robot driver for `url`, which must name the system's kind of robot.
-pub fn robot(url: &str, cfg: &SystemConfig) -> Result<Box<dyn RealtimeRobot>, ConnectError> {
-    match (DeviceUrl::parse(url)?, cfg.robot.kind) {
-        (DeviceUrl::KukaRsi { listen }, RobotKind::KukaRsi) => {
-            let mode = match cfg.robot.correction_mode {
+/// What a robot driver is made with besides its URL.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotSpec {
+    /// The controller's link cycle: RSI's cycle (12 or 4 ms), MXT's (7.1 or 3.5 ms).
+    pub link_cycle_us: i64,
+    /// KUKA only: the controller's `RSI_ON` mode.
+    pub rsi_mode: RsiMode,
+}
+
+impl RobotSpec {
+    /// The robot of a system file.
+    pub fn of(cfg: &SystemConfig) -> Self {
+        Self {
+            link_cycle_us: link_cycle_us(cfg),
+            rsi_mode: match cfg.robot.correction_mode {
                 Some(CorrectionMode::Absolute) => RsiMode::Absolute,
                 _ => RsiMode::Relative,
-            };
+            },
+        }
+    }
+}
+
+/// A robot driver as made, for a command that needs its protocol's own counters (`jog`).
+pub enum RobotDriver {
+    Rsi(Box<RsiServer>),
+    Melfa(Box<MelfaDriver>),
+}
+
+impl RobotDriver {
+    /// The driver as the real-time link takes it.
+    pub fn boxed(self) -> Box<dyn RealtimeRobot> {
+        match self {
+            Self::Rsi(d) => d,
+            Self::Melfa(d) => d,
+        }
+    }
+}
+
+/// The robot driver for `url` (`kuka-rsi://` or `melfa://`) made with `spec`.
+pub fn robot_driver(url: &str, spec: &RobotSpec) -> Result<RobotDriver, ConnectError> {
+    match DeviceUrl::parse(url)? {
+        DeviceUrl::KukaRsi { listen } => {
             let config = RsiConfig {
-                cycle_us: link_cycle_us(cfg),
-                mode,
+                cycle_us: spec.link_cycle_us,
+                mode: spec.rsi_mode,
                 ..RsiConfig::default()
             };
             let server = RsiServer::bind(listen.as_str(), config).map_err(|e| open(url, e))?;
-            Ok(Box::new(server))
+            Ok(RobotDriver::Rsi(Box::new(server)))
         }
-        (DeviceUrl::Melfa { robot }, RobotKind::MelfaMxt) => {
+        DeviceUrl::Melfa { robot } => {
             let bind = if robot.starts_with("127.") || robot.starts_with("localhost") {
                 "127.0.0.1:0"
             } else {
                 "0.0.0.0:0"
             };
             let config = MelfaConfig {
-                link_cycle_us: link_cycle_us(cfg),
+                link_cycle_us: spec.link_cycle_us,
                 ..MelfaConfig::default()
             };
             let driver =
                 MelfaDriver::connect(bind, robot.as_str(), config).map_err(|e| open(url, e))?;
-            Ok(Box::new(driver))
+            Ok(RobotDriver::Melfa(Box::new(driver)))
         }
-        (_, kind) => Err(ConnectError::Kind {
+        _ => Err(ConnectError::Kind {
             device: "robot",
             url: url.to_string(),
-            kind: format!("{kind:?}"),
+            kind: "a robot (kuka-rsi:// or melfa://)".into(),
+        }),
+    }
+}
+
+/// The robot driver for `url`, which must name the system's kind of robot.
+pub fn robot(url: &str, cfg: &SystemConfig) -> Result<Box<dyn RealtimeRobot>, ConnectError> {
+    let matches = matches!(
+        (DeviceUrl::parse(url)?, cfg.robot.kind),
+        (DeviceUrl::KukaRsi { .. }, RobotKind::KukaRsi)
+            | (DeviceUrl::Melfa { .. }, RobotKind::MelfaMxt)
+    );
+    if !matches {
+        return Err(ConnectError::Kind {
+            device: "robot",
+            url: url.to_string(),
+            kind: format!("{:?}", cfg.robot.kind),
+        });
+    }
+    robot_driver(url, &RobotSpec::of(cfg)).map(RobotDriver::boxed)
+}
+
+/// What a tracker driver is made with besides its URL.
+#[derive(Debug, Clone, Default)]
+pub struct TrackerSpec {
+    /// The frame rate; default NDI 60 Hz, DTrack 25 Hz. Three periods without a frame and the
+    /// tracker is lost.
+    pub rate_hz: Option<f64>,
+    /// How old a frame is when it arrives, µs.
+    pub latency_us: i64,
+    /// Names of numbered bodies: DTrack ids, NDI port handles (others keep the driver's names,
+    /// `Body3`, `Tool0A`).
+    pub numbered: Vec<(u32, String)>,
+    /// NDI passive tools: their definition files, uploaded at the start.
+    pub roms: Vec<RomTool>,
+}
+
+impl TrackerSpec {
+    /// The tracker and tools of a system file.
+    pub fn of(cfg: &SystemConfig) -> Result<Self, ConnectError> {
+        let numbered = cfg
+            .tools
+            .iter()
+            .filter_map(|t| match t.tracker_id {
+                TrackerId::Number(n) => Some((n, t.name.clone())),
+                TrackerId::Name(_) => None,
+            })
+            .collect();
+        let roms = match cfg.tracker.kind {
+            TrackerKind::Ndi => rom_tools(cfg).map_err(|e| open(&cfg.tracker.url, e))?,
+            TrackerKind::Dtrack => Vec::new(),
+        };
+        Ok(Self {
+            rate_hz: Some(cfg.tracker.rate_hz),
+            latency_us: (cfg.tracker.latency_ms * 1e3).round() as i64,
+            numbered,
+            roms,
+        })
+    }
+}
+
+/// A tracker driver as made, for a command that needs its fault log (`track`).
+pub enum TrackerDriver {
+    Ndi(Box<NdiTracker>),
+    Dtrack(Box<DtrackTracker>),
+}
+
+impl TrackerDriver {
+    /// The driver as the real-time link takes it.
+    pub fn boxed(self) -> RealtimeTracker {
+        match self {
+            Self::Ndi(d) => d,
+            Self::Dtrack(d) => d,
+        }
+    }
+
+    pub fn tracker(&mut self) -> &mut dyn Tracker {
+        match self {
+            Self::Ndi(d) => d.as_mut(),
+            Self::Dtrack(d) => d.as_mut(),
+        }
+    }
+
+    /// The protocol faults the driver logged.
+    pub fn faults_mut(&mut self) -> &mut FaultLog {
+        match self {
+            Self::Ndi(d) => d.faults_mut(),
+            Self::Dtrack(d) => d.faults_mut(),
+        }
+    }
+}
+
+/// The tracker driver for `url` (`dtrack://`, `ndi-tcp://`, `ndi-serial://`) made with `spec`.
+pub fn tracker_driver(url: &str, spec: TrackerSpec) -> Result<TrackerDriver, ConnectError> {
+    match DeviceUrl::parse(url)? {
+        DeviceUrl::Dtrack { listen } => {
+            if !spec.roms.is_empty() {
+                return Err(open(url, "tool-definition files are for NDI trackers"));
+            }
+            let config = DtrackConfig {
+                rate_hz: spec.rate_hz.unwrap_or(25.0),
+                latency_us: spec.latency_us,
+                names: spec.numbered,
+            };
+            let rx = DtrackTracker::bind(listen.as_str(), config).map_err(|e| open(url, e))?;
+            Ok(TrackerDriver::Dtrack(Box::new(rx)))
+        }
+        u @ (DeviceUrl::NdiTcp { .. } | DeviceUrl::NdiSerial { .. }) => {
+            let names = spec
+                .numbered
+                .into_iter()
+                .map(|(h, n)| u8::try_from(h).map(|h| (h, n.clone())).map_err(|_| n))
+                .collect::<Result<_, _>>()
+                .map_err(ConnectError::Handle)?;
+            let config = NdiConfig {
+                rate_hz: spec.rate_hz.unwrap_or(60.0),
+                latency_us: spec.latency_us,
+                roms: spec.roms,
+                names,
+                ..NdiConfig::default()
+            };
+            let host = NdiTracker::connect(&u, config).map_err(|e| open(url, e))?;
+            Ok(TrackerDriver::Ndi(Box::new(host)))
+        }
+        _ => Err(ConnectError::Kind {
+            device: "tracker",
+            url: url.to_string(),
+            kind: "a tracker (dtrack://, ndi-tcp:// or ndi-serial://)".into(),
         }),
     }
 }
@@ -152,46 +314,22 @@ pub fn robot(url: &str, cfg: &SystemConfig) -> Result<Box<dyn RealtimeRobot>, Co
 /// The tracker driver for `url`, which must name the system's kind of tracker; its bodies named
 /// by the system file's tools (NDI passive tools by their definition files).
 pub fn tracker(url: &str, cfg: &SystemConfig) -> Result<RealtimeTracker, ConnectError> {
-    let rate_hz = cfg.tracker.rate_hz;
-    let latency_us = (cfg.tracker.latency_ms * 1e3).round() as i64;
-    let numbered = || {
-        cfg.tools.iter().filter_map(|t| match t.tracker_id {
-            TrackerId::Number(n) => Some((n, t.name.clone())),
-            TrackerId::Name(_) => None,
-        })
-    };
-    match (DeviceUrl::parse(url)?, cfg.tracker.kind) {
-        (DeviceUrl::Dtrack { listen }, TrackerKind::Dtrack) => {
-            let config = DtrackConfig {
-                rate_hz,
-                latency_us,
-                names: numbered().collect(),
-            };
-            let rx = DtrackTracker::bind(listen.as_str(), config).map_err(|e| open(url, e))?;
-            Ok(Box::new(rx))
-        }
-        (u @ (DeviceUrl::NdiTcp { .. } | DeviceUrl::NdiSerial { .. }), TrackerKind::Ndi) => {
-            let roms = rom_tools(cfg).map_err(|e| open(url, e))?;
-            let names = numbered()
-                .map(|(h, n)| u8::try_from(h).map(|h| (h, n.clone())).map_err(|_| n))
-                .collect::<Result<_, _>>()
-                .map_err(ConnectError::Handle)?;
-            let config = NdiConfig {
-                rate_hz,
-                latency_us,
-                roms,
-                names,
-                ..NdiConfig::default()
-            };
-            let host = NdiTracker::connect(&u, config).map_err(|e| open(url, e))?;
-            Ok(Box::new(host))
-        }
-        (_, kind) => Err(ConnectError::Kind {
+    let matches = matches!(
+        (DeviceUrl::parse(url)?, cfg.tracker.kind),
+        (DeviceUrl::Dtrack { .. }, TrackerKind::Dtrack)
+            | (
+                DeviceUrl::NdiTcp { .. } | DeviceUrl::NdiSerial { .. },
+                TrackerKind::Ndi
+            )
+    );
+    if !matches {
+        return Err(ConnectError::Kind {
             device: "tracker",
             url: url.to_string(),
-            kind: format!("{kind:?}"),
-        }),
+            kind: format!("{:?}", cfg.tracker.kind),
+        });
     }
+    tracker_driver(url, TrackerSpec::of(cfg)?).map(TrackerDriver::boxed)
 }
 
 #[cfg(test)]

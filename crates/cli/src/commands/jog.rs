@@ -13,9 +13,9 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use nalgebra::{Isometry3, Vector3};
 use otodrill_devices::{DeviceError, Robot, RobotCommand, TimeUs};
-use otodrill_drivers::melfa::{MelfaConfig, MelfaDriver};
-use otodrill_drivers::rsi::{Limited, RsiConfig, RsiServer};
+use otodrill_drivers::rsi::Limited;
 use otodrill_drivers::url::DeviceUrl;
+use otodrill_runtime::connect::{self, RobotDriver};
 use serde_json::json;
 
 use super::sim_robot::{Correction, correction_mode};
@@ -201,22 +201,25 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let url = DeviceUrl::parse(&a.robot)?;
     let max_rad = 0.5f64.to_radians();
     let v3 = |v: Vector3<f64>| [v.x, v.y, v.z];
-    match url {
-        DeviceUrl::KukaRsi { listen } => {
-            let cycle_us = ms_to_us(a.cycle_ms.unwrap_or(12.0))?;
-            let correction = correction_mode(a.correction, a.system.as_deref())?;
-            let config = RsiConfig {
-                cycle_us,
-                mode: correction.into(),
-                ..RsiConfig::default()
-            };
-            let server = RsiServer::bind(listen.as_str(), config)
-                .map_err(|e| anyhow::anyhow!("bind {listen}: {e}"))?;
+    let default_cycle_ms = match url {
+        DeviceUrl::KukaRsi { .. } => 12.0,
+        DeviceUrl::Melfa { .. } => 7.1,
+        other => anyhow::bail!("{other}: jog drives robots (kuka-rsi:// or melfa://)"),
+    };
+    let link_cycle_us = ms_to_us(a.cycle_ms.unwrap_or(default_cycle_ms))?;
+    let correction = correction_mode(a.correction, a.system.as_deref())?;
+    let spec = connect::RobotSpec {
+        link_cycle_us,
+        rsi_mode: correction.into(),
+    };
+    match connect::robot_driver(&a.robot, &spec)? {
+        RobotDriver::Rsi(server) => {
+            let cycle_us = link_cycle_us;
             eprintln!(
                 "jog: RSI server on {}",
                 server.local_addr().map_err(|e| anyhow::anyhow!("{e}"))?
             );
-            let mut robot = Limited::new(server, a.max_step_mm, max_rad);
+            let mut robot = Limited::new(*server, a.max_step_mm, max_rad);
             let (tally, commanded, measured) = jog(
                 &mut robot,
                 |s, d| s.wait_readable(d).unwrap_or(false),
@@ -244,24 +247,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             }))?;
             arrived(commanded, measured)
         }
-        DeviceUrl::Melfa { robot: addr } => {
-            let link_us = ms_to_us(a.cycle_ms.unwrap_or(7.1))?;
+        RobotDriver::Melfa(driver) => {
             let period_us = ms_to_us(a.target_period_ms)?;
-            let bind = if addr.starts_with("127.") || addr.starts_with("localhost") {
-                "127.0.0.1:0"
-            } else {
-                "0.0.0.0:0"
-            };
-            let driver = MelfaDriver::connect(
-                bind,
-                addr.as_str(),
-                MelfaConfig {
-                    link_cycle_us: link_us,
-                    ..MelfaConfig::default()
-                },
-            )
-            .map_err(|e| anyhow::anyhow!("MELFA at {addr}: {e}"))?;
-            let mut robot = Limited::new(driver, a.max_step_mm, max_rad);
+            let mut robot = Limited::new(*driver, a.max_step_mm, max_rad);
             // Kick off the sequence: the first packet goes out on the first poll.
             robot
                 .poll(TimeUs(0))
@@ -291,6 +279,5 @@ pub fn run(a: Args) -> anyhow::Result<()> {
             }))?;
             arrived(commanded, measured)
         }
-        other => anyhow::bail!("{other}: jog drives robots (kuka-rsi:// or melfa://)"),
     }
 }

@@ -1,7 +1,10 @@
 //! One module per subcommand.
 
 pub mod calibrate;
+pub mod calibrate_inputs;
 pub mod demo;
+pub mod demo_report;
+pub mod demo_runs;
 pub mod demo_studies;
 pub mod evaluate;
 pub mod fiducials;
@@ -20,3 +23,4 @@ pub mod sim_world;
 pub mod stats;
 pub mod system;
 pub mod track;
+pub mod track_tools;

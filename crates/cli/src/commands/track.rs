@@ -18,17 +18,17 @@
 
 use std::collections::BTreeMap;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use anyhow::Context;
-use otodrill_devices::{DeviceError, Status, TimeUs, Tracker};
-use otodrill_drivers::dtrack::{DtrackConfig, DtrackTracker};
-use otodrill_drivers::igtl::{IgtlServer, ServerConfig, plus_name, status_message};
-use otodrill_drivers::ndi::{FaultLog, NdiConfig, NdiTracker, RomTool};
+use otodrill_devices::{DeviceError, Status, TimeUs};
+use otodrill_drivers::igtl::{IgtlServer, ServerConfig, status_message};
+use otodrill_drivers::ndi::RomTool;
 use otodrill_drivers::url::DeviceUrl;
-use otodrill_formats::poses::{CsvLayout, TimedPose, write_poses};
 use otodrill_protocols::igtl::{Body, Message, StatusCode, Timestamp, TransformBody};
+use otodrill_runtime::connect;
+
+use super::track_tools::{Recording, from_system, read_names, rom_tool, status_name};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -70,149 +70,12 @@ pub struct Args {
     record: Option<PathBuf>,
 }
 
-/// `--record`: the valid poses of each tool, by the tool's tracker name.
-#[derive(Default)]
-struct Recording(BTreeMap<String, Vec<TimedPose>>);
-
-impl Recording {
-    fn add(&mut self, tool: &str, at: TimeUs, pose: &nalgebra::Isometry3<f64>) {
-        self.0
-            .entry(tool.to_string())
-            .or_default()
-            .push(TimedPose::new(Some(at.as_secs_f64()), *pose));
-    }
-
-    /// Writes one CSV per tool into `dir`; the number of poses of each.
-    fn write(&self, dir: &Path) -> anyhow::Result<BTreeMap<String, usize>> {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let mut counts = BTreeMap::new();
-        for (tool, poses) in &self.0 {
-            write_poses(&dir.join(format!("{tool}.csv")), poses, CsvLayout::Pose7)?;
-            counts.insert(tool.clone(), poses.len());
-        }
-        Ok(counts)
-    }
-}
-
-/// Reads a names file: a flat JSON object or TOML table of strings.
-pub fn read_names(path: &std::path::Path) -> anyhow::Result<BTreeMap<String, String>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("read {}", path.display()))?;
-    let names: BTreeMap<String, String> = if path.extension().is_some_and(|e| e == "toml") {
-        toml::from_str(&text)
-            .with_context(|| format!("{}: TOML table of strings", path.display()))?
-    } else {
-        serde_json::from_str(&text)
-            .with_context(|| format!("{}: JSON object of strings", path.display()))?
-    };
-    for (k, v) in &names {
-        let to_upper = v
-            .as_bytes()
-            .windows(3)
-            .any(|w| w[0] == b'T' && w[1] == b'o' && w[2].is_ascii_uppercase());
-        if v.is_empty() || v.len() > 12 || !v.chars().all(|c| c.is_ascii_alphanumeric()) || to_upper
-        {
-            anyhow::bail!(
-                "{}: name {v:?} for {k:?} must be 1-12 ASCII letters or digits without `To` \
-                 and an uppercase letter (it becomes `{v}ToTracker`: PLUS naming, and at most \
-                 20 bytes, the OpenIGTLink device-name field)",
-                path.display()
-            );
-        }
-    }
-    Ok(names)
-}
-
-/// What a system file contributes: tracker rate and latency, names, ROM files.
-struct FromSystem {
-    rate_hz: Option<f64>,
-    latency_us: i64,
-    names: BTreeMap<String, String>,
-    roms: Vec<RomTool>,
-}
-
-fn from_system(spec: &std::path::Path, url: &DeviceUrl) -> anyhow::Result<FromSystem> {
-    use otodrill_formats::system::{SystemConfig, TrackerId};
-    let name = spec.to_string_lossy();
-    let system = SystemConfig::load(&name)?;
-    let ndi = matches!(url, DeviceUrl::NdiTcp { .. } | DeviceUrl::NdiSerial { .. });
-    let mut out = FromSystem {
-        rate_hz: Some(system.tracker.rate_hz).filter(|r| r.is_finite() && *r > 0.0),
-        latency_us: (system.tracker.latency_ms * 1000.0).round() as i64,
-        names: BTreeMap::new(),
-        roms: Vec::new(),
-    };
-    for tool in &system.tools {
-        let plus = plus_name(&tool.name);
-        match (&tool.tracker_id, ndi) {
-            (TrackerId::Number(id), false) => {
-                out.names.insert(format!("Body{id}"), plus);
-            }
-            (TrackerId::Number(h), true) => {
-                out.names.insert(format!("Tool{h:02X}"), plus);
-            }
-            (TrackerId::Name(rom), true) => out.roms.push(RomTool {
-                path: rom.into(),
-                image: Some(system.tool_definition(rom)?),
-                name: Some(plus),
-            }),
-            (TrackerId::Name(_), false) => {
-                anyhow::bail!("{}: a DTrack tool needs a numeric tracker_id", tool.name)
-            }
-        }
-    }
-    Ok(out)
-}
-
-enum AnyTracker {
-    Ndi(Box<NdiTracker>),
-    Dtrack(Box<DtrackTracker>),
-}
-
-impl AnyTracker {
-    fn tracker(&mut self) -> &mut dyn Tracker {
-        match self {
-            AnyTracker::Ndi(t) => t.as_mut(),
-            AnyTracker::Dtrack(t) => t.as_mut(),
-        }
-    }
-    fn faults(&mut self) -> &mut FaultLog {
-        match self {
-            AnyTracker::Ndi(t) => t.faults_mut(),
-            AnyTracker::Dtrack(t) => t.faults_mut(),
-        }
-    }
-}
-
-fn rom_tool(spec: &str) -> RomTool {
-    match spec.split_once('=') {
-        Some((p, n)) => RomTool {
-            path: PathBuf::from(p),
-            name: Some(n.to_string()),
-            image: None,
-        },
-        None => RomTool {
-            path: PathBuf::from(spec),
-            name: None,
-            image: None,
-        },
-    }
-}
-
 struct Row {
     device: String,
     status: Option<Status>,
     last: Option<[f64; 3]>,
     quality: Option<f64>,
     transforms: u64,
-}
-
-fn status_name(s: Status) -> &'static str {
-    match s {
-        Status::Valid => "OK",
-        Status::Missing => "MISSING",
-        Status::OutOfVolume => "OUT_OF_VOLUME",
-        Status::Stale => "STALE",
-    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
@@ -232,31 +95,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(r) = args.rate_hz {
         anyhow::ensure!(r.is_finite() && r > 0.0, "--rate-hz must be > 0");
     }
-    let mut tracker = match &url {
-        DeviceUrl::NdiTcp { .. } | DeviceUrl::NdiSerial { .. } => {
-            let cfg = NdiConfig {
-                rate_hz: rate_hz.unwrap_or(60.0),
-                roms,
-                latency_us,
-                ..NdiConfig::default()
-            };
-            AnyTracker::Ndi(Box::new(
-                NdiTracker::connect(&url, cfg).with_context(|| format!("{url}"))?,
-            ))
-        }
-        DeviceUrl::Dtrack { listen } => {
-            anyhow::ensure!(roms.is_empty(), "--rom is for NDI trackers");
-            let cfg = DtrackConfig {
-                rate_hz: rate_hz.unwrap_or(25.0),
-                latency_us,
-                ..DtrackConfig::default()
-            };
-            AnyTracker::Dtrack(Box::new(
-                DtrackTracker::bind(listen, cfg).with_context(|| format!("{url}"))?,
-            ))
-        }
-        other => anyhow::bail!("{other} is not a tracker"),
+    // Bodies keep the driver's names (`Tool0A`, `Body3`); the names map renames them here.
+    let spec = connect::TrackerSpec {
+        rate_hz,
+        latency_us,
+        numbered: Vec::new(),
+        roms,
     };
+    let mut tracker = connect::tracker_driver(&args.tracker, spec)?;
     let listen = format!("{}:{}", args.igtl_host, args.igtl_port);
     let mut server = IgtlServer::bind(&listen, ServerConfig::default())?;
     let addr = server.local_addr()?;
@@ -361,7 +207,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 last_error = Some(e.to_string());
             }
         }
-        for line in tracker.faults().drain_recent() {
+        for line in tracker.faults_mut().drain_recent() {
             eprintln!("tracker fault: {line}");
         }
         for line in server.faults_mut().drain_recent() {
@@ -395,10 +241,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
         std::thread::sleep(Duration::from_millis(2));
     }
-    if let AnyTracker::Ndi(t) = &mut tracker {
+    if let connect::TrackerDriver::Ndi(t) = &mut tracker {
         let _ = t.stop();
     }
-    let faults: BTreeMap<&str, u64> = tracker.faults().counts().into_iter().collect();
+    let faults: BTreeMap<&str, u64> = tracker.faults_mut().counts().into_iter().collect();
     let recorded = match &args.record {
         Some(dir) => Some(recording.write(dir)?),
         None => None,
