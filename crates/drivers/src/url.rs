@@ -30,11 +30,20 @@ pub enum UrlError {
     Baud(String),
 }
 
+/// `HOST:PORT` of a device we connect to (port 1 or more).
 fn host_port(url: &str, rest: &str) -> Result<String, UrlError> {
     match rest.rsplit_once(':') {
         Some((h, p)) if !h.is_empty() && p.parse::<u16>().is_ok_and(|p| p > 0) => {
             Ok(rest.to_string())
         }
+        _ => Err(UrlError::Address(url.to_string())),
+    }
+}
+
+/// `HOST:PORT` we listen on: port 0 takes a free one.
+fn listen_port(url: &str, rest: &str) -> Result<String, UrlError> {
+    match rest.rsplit_once(':') {
+        Some((h, p)) if !h.is_empty() && p.parse::<u16>().is_ok() => Ok(rest.to_string()),
         _ => Err(UrlError::Address(url.to_string())),
     }
 }
@@ -46,7 +55,7 @@ impl DeviceUrl {
             .ok_or_else(|| UrlError::Scheme(url.to_string()))?;
         match scheme {
             "kuka-rsi" => Ok(Self::KukaRsi {
-                listen: host_port(url, rest)?,
+                listen: listen_port(url, rest)?,
             }),
             "melfa" => Ok(Self::Melfa {
                 robot: host_port(url, rest)?,
@@ -55,7 +64,7 @@ impl DeviceUrl {
                 host: host_port(url, rest)?,
             }),
             "dtrack" => Ok(Self::Dtrack {
-                listen: host_port(url, rest)?,
+                listen: listen_port(url, rest)?,
             }),
             "ndi-serial" => {
                 let (device, query) = rest.split_once('?').unwrap_or((rest, ""));
@@ -123,6 +132,17 @@ mod tests {
             DeviceUrl::parse("dtrack://:5000"),
             Err(UrlError::Address(_))
         ));
+        assert!(matches!(
+            DeviceUrl::parse("melfa://10.0.0.1:0"),
+            Err(UrlError::Address(_))
+        ));
+        assert_eq!(
+            DeviceUrl::parse("kuka-rsi://127.0.0.1:0").unwrap(),
+            DeviceUrl::KukaRsi {
+                listen: "127.0.0.1:0".into()
+            },
+            "a listening port of 0 takes a free one"
+        );
         assert!(matches!(
             DeviceUrl::parse("ndi-serial:///dev/ttyS0?baud=fast"),
             Err(UrlError::Baud(_))

@@ -11,11 +11,11 @@
 //!
 //! Adding a device is a driver and one arm here (docs/adding-a-device.md).
 
-use otodrill_devices::Tracker;
+use otodrill_devices::{Robot, Tracker};
 use otodrill_drivers::dtrack::{DtrackConfig, DtrackTracker};
 use otodrill_drivers::melfa::{MelfaConfig, MelfaDriver};
 use otodrill_drivers::ndi::{FaultLog, NdiConfig, NdiTracker, RomTool};
-use otodrill_drivers::rsi::{RsiConfig, RsiServer};
+use otodrill_drivers::rsi::{Limited, RsiConfig, RsiServer};
 use otodrill_drivers::url::{DeviceUrl, UrlError};
 use otodrill_formats::system::{CorrectionMode, RobotKind, SystemConfig, TrackerId, TrackerKind};
 use otodrill_protocols::rsi::CorrectionMode as RsiMode;
@@ -141,6 +141,22 @@ pub enum RobotDriver {
 }
 
 impl RobotDriver {
+    /// The KUKA RSI server, if that is what was made.
+    pub fn rsi(self) -> Option<Box<RsiServer>> {
+        match self {
+            Self::Rsi(d) => Some(d),
+            Self::Melfa(_) => None,
+        }
+    }
+
+    /// The MELFA MXT client, if that is what was made.
+    pub fn melfa(self) -> Option<Box<MelfaDriver>> {
+        match self {
+            Self::Melfa(d) => Some(d),
+            Self::Rsi(_) => None,
+        }
+    }
+
     /// The driver as the real-time link takes it.
     pub fn boxed(self) -> Box<dyn RealtimeRobot> {
         match self {
@@ -184,7 +200,9 @@ pub fn robot_driver(url: &str, spec: &RobotSpec) -> Result<RobotDriver, ConnectE
     }
 }
 
-/// The robot driver for `url`, which must name the system's kind of robot.
+/// The robot driver for `url`, which must name the system's kind of robot, behind the system's
+/// step limits (`robot.max_step_mm`, `robot.max_step_deg` per link cycle): whatever commands
+/// it, set-up moves and the loop alike, no step beyond them reaches the controller.
 pub fn robot(url: &str, cfg: &SystemConfig) -> Result<Box<dyn RealtimeRobot>, ConnectError> {
     let matches = matches!(
         (DeviceUrl::parse(url)?, cfg.robot.kind),
@@ -198,7 +216,19 @@ pub fn robot(url: &str, cfg: &SystemConfig) -> Result<Box<dyn RealtimeRobot>, Co
             kind: format!("{:?}", cfg.robot.kind),
         });
     }
-    robot_driver(url, &RobotSpec::of(cfg)).map(RobotDriver::boxed)
+    Ok(match robot_driver(url, &RobotSpec::of(cfg))? {
+        RobotDriver::Rsi(d) => Box::new(limited(cfg, *d)),
+        RobotDriver::Melfa(d) => Box::new(limited(cfg, *d)),
+    })
+}
+
+/// `robot` behind the system's step limits per link cycle.
+pub fn limited<R: Robot>(cfg: &SystemConfig, robot: R) -> Limited<R> {
+    Limited::new(
+        robot,
+        cfg.robot.max_step_mm,
+        cfg.robot.max_step_deg.to_radians(),
+    )
 }
 
 /// What a tracker driver is made with besides its URL.
@@ -247,6 +277,22 @@ pub enum TrackerDriver {
 }
 
 impl TrackerDriver {
+    /// The NDI host, if that is what was made.
+    pub fn ndi(self) -> Option<Box<NdiTracker>> {
+        match self {
+            Self::Ndi(d) => Some(d),
+            Self::Dtrack(_) => None,
+        }
+    }
+
+    /// The DTrack receiver, if that is what was made.
+    pub fn dtrack(self) -> Option<Box<DtrackTracker>> {
+        match self {
+            Self::Dtrack(d) => Some(d),
+            Self::Ndi(_) => None,
+        }
+    }
+
     /// The driver as the real-time link takes it.
     pub fn boxed(self) -> RealtimeTracker {
         match self {

@@ -41,7 +41,7 @@ use otodrill_devices::{
     DeviceError, Robot, RobotCommand, RobotState, Sample, TimeUs, Tracker, TrackerFrame,
 };
 use otodrill_drivers::melfa::MelfaDriver;
-use otodrill_drivers::rsi::RsiServer;
+use otodrill_drivers::rsi::{Limited, RsiServer};
 
 use crate::link::{Link, Tap};
 
@@ -67,6 +67,13 @@ pub type RealtimeTracker = Box<dyn Tracker + Send>;
 impl RealtimeRobot for RsiServer {
     fn wait_readable(&self, timeout: Duration) -> Result<bool, DeviceError> {
         RsiServer::wait_readable(self, timeout)
+    }
+}
+
+/// The step limits around a driver (the device factory puts every robot behind them).
+impl<R: RealtimeRobot> RealtimeRobot for Limited<R> {
+    fn wait_readable(&self, timeout: Duration) -> Result<bool, DeviceError> {
+        self.inner().wait_readable(timeout)
     }
 }
 

@@ -13,13 +13,14 @@ use std::time::{Duration, Instant};
 use otodrill_devices::{
     DeviceError, MarkerId, Robot, RobotCommand, RobotState, Sample, TimeUs, Tracker, TrackerFrame,
 };
-use otodrill_drivers::dtrack::{DtrackConfig, DtrackTracker};
-use otodrill_drivers::melfa::{MelfaConfig, MelfaDriver};
-use otodrill_drivers::ndi::{NdiConfig, NdiTracker};
-use otodrill_drivers::rsi::{RsiConfig, RsiServer};
+use otodrill_drivers::dtrack::DtrackTracker;
+use otodrill_drivers::melfa::MelfaDriver;
+use otodrill_drivers::ndi::NdiTracker;
+use otodrill_drivers::rsi::{Limited, RsiServer};
 use otodrill_drivers::url::DeviceUrl;
-use otodrill_formats::system::{CorrectionMode, RobotKind, SystemConfig, TrackerId, TrackerKind};
-use otodrill_protocols::rsi::CorrectionMode as RsiMode;
+use otodrill_formats::system::{RobotKind, SystemConfig, TrackerId, TrackerKind};
+use otodrill_runtime::connect::{self, RobotSpec, TrackerSpec};
+use otodrill_runtime::realtime::RealtimeRobot;
 use otodrill_world::seam::SharedWorld;
 
 use otodrill_runtime::link::{Link, Tap};
@@ -50,15 +51,20 @@ pub enum LoopbackError {
     NdiSetup,
     #[error("a tool definition: {0}")]
     ToolDefinition(otodrill_formats::FormatError),
+    #[error(transparent)]
+    Connect(#[from] otodrill_runtime::connect::ConnectError),
+    #[error("the device factory made another driver than the {0}")]
+    Driver(&'static str),
 }
 
+/// Each robot driver as the device factory makes it, behind the system's step limits.
 enum RobotPair {
     Rsi {
-        server: Box<RsiServer>,
+        server: Box<Limited<RsiServer>>,
         sim: Box<RsiSim<SharedWorld>>,
     },
     Melfa {
-        driver: Box<MelfaDriver>,
+        driver: Box<Limited<MelfaDriver>>,
         sim: Box<MelfaSim<SharedWorld>>,
     },
 }
@@ -299,30 +305,24 @@ fn robot_pair(
     cycle_us: i64,
 ) -> Result<RobotPair, LoopbackError> {
     let dev = |what| move |e| LoopbackError::Device(what, e);
+    let spec = RobotSpec {
+        link_cycle_us: cycle_us,
+        ..RobotSpec::of(cfg)
+    };
     match cfg.robot.kind {
         RobotKind::KukaRsi => {
-            let mode = match cfg.robot.correction_mode {
-                Some(CorrectionMode::Absolute) => RsiMode::Absolute,
-                _ => RsiMode::Relative,
-            };
-            let server = RsiServer::bind(
-                lo(),
-                RsiConfig {
-                    cycle_us,
-                    mode,
-                    ..RsiConfig::default()
-                },
-            )
-            .map_err(dev("RSI server"))?;
+            let server = connect::robot_driver("kuka-rsi://127.0.0.1:0", &spec)?
+                .rsi()
+                .ok_or(LoopbackError::Driver("RSI server"))?;
             let sim_config = RsiSimConfig {
                 cycle_us,
-                mode,
+                mode: spec.rsi_mode,
                 ..RsiSimConfig::default()
             };
             let to = server.local_addr().map_err(dev("RSI server"))?;
             let sim = RsiSim::new(lo(), to, sim_config, world.clone()).map_err(dev("RSI sim"))?;
             Ok(RobotPair::Rsi {
-                server: Box::new(server),
+                server: Box::new(connect::limited(cfg, *server)),
                 sim: Box::new(sim),
             })
         }
@@ -333,17 +333,11 @@ fn robot_pair(
             };
             let sim = MelfaSim::bind(lo(), sim_config, world.clone()).map_err(dev("MELFA sim"))?;
             let to = sim.local_addr().map_err(dev("MELFA sim"))?;
-            let driver = MelfaDriver::connect(
-                lo(),
-                to,
-                MelfaConfig {
-                    link_cycle_us: cycle_us,
-                    ..MelfaConfig::default()
-                },
-            )
-            .map_err(dev("MELFA driver"))?;
+            let driver = connect::robot_driver(&format!("melfa://{to}"), &spec)?
+                .melfa()
+                .ok_or(LoopbackError::Driver("MELFA client"))?;
             Ok(RobotPair::Melfa {
-                driver: Box::new(driver),
+                driver: Box::new(connect::limited(cfg, *driver)),
                 sim: Box::new(sim),
             })
         }
@@ -353,18 +347,16 @@ fn robot_pair(
 fn tracker_pair(cfg: &SystemConfig, world: &SharedWorld) -> Result<TrackerPair, LoopbackError> {
     let ids = tool_ids(cfg);
     let rate = cfg.tracker.rate_hz;
-    let latency_us = (cfg.tracker.latency_ms * 1e3).round() as i64;
     match cfg.tracker.kind {
         TrackerKind::Dtrack => {
-            let rx = DtrackTracker::bind(
-                "127.0.0.1:0",
-                DtrackConfig {
-                    rate_hz: rate,
-                    latency_us,
-                    names: (0u32..).zip(ids.iter().map(|m| m.0.clone())).collect(),
-                },
-            )
-            .map_err(|e| LoopbackError::Device("DTrack receiver", e))?;
+            // The simulator numbers the bodies in the system file's order.
+            let spec = TrackerSpec {
+                numbered: (0u32..).zip(ids.iter().map(|m| m.0.clone())).collect(),
+                ..TrackerSpec::of(cfg)?
+            };
+            let rx = connect::tracker_driver("dtrack://127.0.0.1:0", spec)?
+                .dtrack()
+                .ok_or(LoopbackError::Driver("DTrack receiver"))?;
             let to = rx
                 .local_addr()
                 .map_err(|e| LoopbackError::Io("DTrack receiver", e))?;
@@ -375,7 +367,7 @@ fn tracker_pair(cfg: &SystemConfig, world: &SharedWorld) -> Result<TrackerPair, 
             )
             .map_err(|e| LoopbackError::Io("DTrack simulator", e))?;
             Ok(TrackerPair::Dtrack {
-                rx: Box::new(rx),
+                rx,
                 sim: Box::new(sim),
             })
         }
@@ -389,7 +381,6 @@ fn tracker_pair(cfg: &SystemConfig, world: &SharedWorld) -> Result<TrackerPair, 
 /// identifies each by the geometry uploaded; tools with a port number are wired there.
 fn ndi_pair(cfg: &SystemConfig, world: &SharedWorld) -> Result<TrackerPair, LoopbackError> {
     let rate = cfg.tracker.rate_hz;
-    let latency_us = (cfg.tracker.latency_ms * 1e3).round() as i64;
     let roms = otodrill_runtime::connect::rom_tools(cfg).map_err(LoopbackError::ToolDefinition)?;
     let passive: Vec<MarkerId> = roms
         .iter()
@@ -416,20 +407,12 @@ fn ndi_pair(cfg: &SystemConfig, world: &SharedWorld) -> Result<TrackerPair, Loop
         host: sim.address(),
     };
     let handle = sim.spawn();
-    let host = NdiTracker::connect(
-        &url,
-        NdiConfig {
-            rate_hz: rate,
-            latency_us,
-            roms,
-            names: wired.into_iter().map(|(h, m)| (h, m.0)).collect(),
-            ..NdiConfig::default()
-        },
-    )
-    .map_err(|e| LoopbackError::Device("NDI host", e))?;
+    let host = connect::tracker_driver(&url.to_string(), TrackerSpec::of(cfg)?)?
+        .ndi()
+        .ok_or(LoopbackError::Driver("NDI host"))?;
     let sim = handle.stop().ok_or(LoopbackError::NdiSetup)?;
     Ok(TrackerPair::Ndi {
-        host: Box::new(host),
+        host,
         sim: Box::new(sim),
     })
 }

@@ -103,3 +103,41 @@ fn the_robots_thread_answers_every_melfa_message_while_the_loop_holds() {
         MelfaDriver::connect("127.0.0.1:0", at.to_string(), MelfaConfig::default()).unwrap();
     hold("MXT", Box::new(driver), sim, "End");
 }
+
+#[test]
+fn the_factorys_robot_never_sends_a_step_beyond_the_systems_limits() {
+    let cfg = otodrill_formats::system::SystemConfig::from_embedded("hannover")
+        .and_then(Result::ok)
+        .unwrap();
+    let port = free_udp_port();
+    let mut robot =
+        otodrill_runtime::connect::robot(&format!("kuka-rsi://127.0.0.1:{port}"), &cfg).unwrap();
+    let mut sim = RsiSim::new(
+        "127.0.0.1:0".parse().unwrap(),
+        format!("127.0.0.1:{port}").parse().unwrap(),
+        RsiSimConfig::default(),
+        truth(),
+    )
+    .unwrap();
+    sim.step(TimeUs(0));
+    let big = RobotCommand::Step {
+        translation_mm: nalgebra::Vector3::new(5.0, 0.0, 0.0),
+        rotation_rad: nalgebra::Vector3::zeros(),
+    };
+    robot.servo(TimeUs(0), big).unwrap();
+    assert!(robot.wait_readable(Duration::from_secs(2)).unwrap());
+    robot
+        .poll(TimeUs(100))
+        .unwrap()
+        .expect("the controller's state");
+    std::thread::sleep(Duration::from_millis(20));
+    sim.step(TimeUs(12_000));
+    let sent = sim
+        .last_correction()
+        .expect("a correction reached the controller");
+    let norm = nalgebra::Vector3::from(sent.xyz_mm).norm();
+    assert!(
+        norm > 0.0 && norm <= cfg.robot.max_step_mm + 1e-6,
+        "{sent:?}"
+    );
+}
