@@ -180,6 +180,14 @@ fn register_refuses_bad_input_with_a_message() {
     );
 }
 
+#[test]
+fn the_demo_refuses_fewer_than_two_holes_before_it_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    for holes in ["0", "1", "25"] {
+        fails_with(&["demo", "--holes", holes, "--out", s(dir.path())], "--holes");
+    }
+}
+
 /// Tool orientations (roll, pitch, yaw in rad) of a pivoting session about two and more axes.
 const PIVOT_ANGLES: [(f64, f64, f64); 6] = [
     (0.3, 0.0, 0.0),

@@ -17,6 +17,7 @@ use otodrill_geometry::frames::{Base, Cam, Img, Marker, Pat, Rob, Tcp, Tool};
 
 use crate::hmi::{HmiInput, Insertion};
 use crate::procedure::{Event, Procedure, State};
+use crate::roles::ByRole;
 use crate::safety::{Decision, Evidence, MarkerEvidence, SafetyLimits, Supervisor};
 
 /// What registration and calibration established (the procedure's quality gates passed).
@@ -33,22 +34,7 @@ pub struct Setup {
 }
 
 /// The tracker's names of the three bodies the loop follows, by role.
-#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-pub struct LoopMarkers {
-    /// The drill's marker (`tool`).
-    pub drill: MarkerId,
-    /// The marker on the robot's base (`rob`).
-    pub robot_base: MarkerId,
-    /// The patient's reference (`pat`).
-    pub patient: MarkerId,
-}
-
-impl LoopMarkers {
-    /// The three in the order of the supervisor's marker checks: drill, robot base, patient.
-    pub fn in_order(&self) -> [&MarkerId; 3] {
-        [&self.drill, &self.robot_base, &self.patient]
-    }
-}
+pub type LoopMarkers = ByRole<MarkerId>;
 
 /// The loop's parameters (from the system file).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -94,9 +80,9 @@ pub struct Outputs {
     pub decision: Decision,
     pub state: State,
     pub depth_mm: f64,
-    /// Estimated and desired TCP in `rob` (eq. 5 and 6).
-    pub actual: Option<Isometry3<f64>>,
-    pub desired: Option<Isometry3<f64>>,
+    /// Estimated and desired TCP in `rob` (eq. 5 and 6), `rob_T_tcp`.
+    pub actual: Option<Transform<Rob, Tcp>>,
+    pub desired: Option<Transform<Rob, Tcp>>,
     pub spindle_on: bool,
     pub evidence: Evidence,
 }
@@ -116,7 +102,8 @@ pub struct ControlLoop {
     /// otherwise dominate the error).
     base: PatientFilter,
     insertion: Insertion,
-    markers: [Option<Sample<Transform<Cam, Marker>>>; 3],
+    /// Each body's newest sample.
+    markers: ByRole<Option<Sample<Transform<Cam, Marker>>>>,
     last_frame: Option<(u64, TimeUs)>,
     pending_optical: Option<OpticalPose>,
     encoders: Vec<EncoderPose>,
@@ -171,7 +158,7 @@ impl ControlLoop {
             procedure,
             supervisor,
             insertion,
-            markers: [None; 3],
+            markers: ByRole::default(),
             last_frame: None,
             pending_optical: None,
             encoders: Vec::with_capacity(ENCODER_BUFFER),
@@ -207,13 +194,6 @@ impl ControlLoop {
         let _ = self.procedure.handle(now, Event::Resume);
     }
 
-    fn marker(&self, k: usize) -> Option<Isometry3<f64>> {
-        self.markers[k]
-            .as_ref()
-            .and_then(|s| s.value())
-            .map(|t| *t.isometry())
-    }
-
     fn ingest_frame(&mut self, frame: &TrackerFrame) {
         if self
             .last_frame
@@ -222,18 +202,18 @@ impl ControlLoop {
             return; // a repeated frame is not a new sample
         }
         self.last_frame = Some((frame.frame_number, frame.received_at));
-        for (k, id) in self.setup.markers.in_order().into_iter().enumerate() {
+        self.markers = self.setup.markers.map(|id| {
             let m = frame.markers.iter().find(|m| &m.id == id);
-            self.markers[k] = Some(
+            Some(
                 m.map_or(Sample::missing(frame.measured_at, frame.received_at), |m| {
                     m.pose
                 }),
-            );
-        }
-        if let Some(rob) = self.marker(1) {
+            )
+        });
+        if let Some(rob) = valid(&self.markers.robot_base) {
             self.base.step(&rob);
         }
-        if let (Some(tool), Some(rob)) = (self.marker(0), self.cam_t_rob()) {
+        if let (Some(tool), Some(rob)) = (valid(&self.markers.drill), self.cam_t_rob()) {
             let pose = Transform::<Cam, Rob>::from_isometry(rob).inverse()
                 * Transform::<Cam, Tool>::from_isometry(tool)
                 * self.setup.tool_t_tcp;
@@ -243,7 +223,7 @@ impl ControlLoop {
                 pose,
             });
         }
-        if let Some(pat) = self.marker(2) {
+        if let Some(pat) = valid(&self.markers.patient) {
             self.patient.step(&pat);
         }
     }
@@ -291,7 +271,7 @@ impl ControlLoop {
 
     /// The filtered `cam_T_rob`, while the newest frame saw the base marker.
     fn cam_t_rob(&self) -> Option<Isometry3<f64>> {
-        self.marker(1)?;
+        valid(&self.markers.robot_base)?;
         self.base.filtered().copied()
     }
 
@@ -316,10 +296,15 @@ impl ControlLoop {
     }
 }
 
+/// A body's newest pose, `cam_T_marker`, if it is valid.
+fn valid(s: &Option<Sample<Transform<Cam, Marker>>>) -> Option<Isometry3<f64>> {
+    s.as_ref().and_then(|s| s.value()).map(|t| *t.isometry())
+}
+
 impl ControlLoop {
-    fn marker_evidence(&self, now: TimeUs) -> [Option<MarkerEvidence>; 3] {
-        std::array::from_fn(|k| {
-            let s = self.markers[k].as_ref()?;
+    fn marker_evidence(&self, now: TimeUs) -> ByRole<Option<MarkerEvidence>> {
+        self.markers.map(|s| {
+            let s = s.as_ref()?;
             // Aged from its arrival plus the tracker's nominal latency, not from the measurement
             // time the driver estimates: a silent tracker is then named by its own check (after
             // three periods) before its markers go stale, whatever latency the driver measured.
@@ -472,8 +457,8 @@ impl ControlLoop {
             decision,
             state,
             depth_mm: depth,
-            actual,
-            desired,
+            actual: actual.map(Transform::from_isometry),
+            desired: desired.map(Transform::from_isometry),
             spindle_on,
             evidence,
         }

@@ -14,6 +14,7 @@ pub mod procedure;
 pub mod realtime;
 pub mod record;
 pub mod recorder_thread;
+pub mod roles;
 pub mod safety;
 pub mod terminal;
 pub mod virtual_time;

@@ -53,7 +53,7 @@ pub const OUTPUTS_TOPIC: &str = "/loop/outputs";
 pub const GAP_TOPIC: &str = "/loop/gap";
 
 /// The version of the messages' layout, in the start message (2: the set-up's markers by role).
-const FORMAT: u32 = 2;
+const FORMAT: u32 = 3;
 
 /// Why a recording could not be written or replayed.
 #[derive(Debug, thiserror::Error)]

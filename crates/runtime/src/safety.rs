@@ -13,6 +13,8 @@
 use nalgebra::Vector6;
 use otodrill_devices::{Status, TimeUs};
 
+use crate::roles::ByRole;
+
 /// Why the supervisor stopped the robot. The names are the `stopped_by` values of `sim run`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -141,9 +143,9 @@ pub struct MarkerEvidence {
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Evidence {
     pub now: TimeUs,
-    /// Tool, robot base, patient; `None` before the first frame (no evidence yet: the
-    /// tracker-silent check covers a tracker that never speaks).
-    pub markers: [Option<MarkerEvidence>; 3],
+    /// Each body's; `None` before the first frame (no evidence yet: the tracker-silent check
+    /// covers a tracker that never speaks).
+    pub markers: ByRole<Option<MarkerEvidence>>,
     /// The robot link delivered its handshake this cycle.
     pub robot_link_ok: bool,
     /// Time since the last tracker frame, µs.
@@ -226,9 +228,9 @@ impl Supervisor {
         };
         let step_mm = e.command.fixed_rows::<3>(0).norm();
         match reason {
-            StopReason::OcclusionTool => marker_bad(&e.markers[0]),
-            StopReason::OcclusionBase => marker_bad(&e.markers[1]),
-            StopReason::OcclusionPatient => marker_bad(&e.markers[2]),
+            StopReason::OcclusionTool => marker_bad(&e.markers.drill),
+            StopReason::OcclusionBase => marker_bad(&e.markers.robot_base),
+            StopReason::OcclusionPatient => marker_bad(&e.markers.patient),
             StopReason::RobotLink => !e.robot_link_ok,
             StopReason::TrackerSilent => e.tracker_quiet_us > l.tracker_silent_us,
             StopReason::PatientMotion => e.patient_motion_mm > l.patient_motion_mm,

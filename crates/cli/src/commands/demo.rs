@@ -64,6 +64,12 @@ pub(super) fn systems(arg: &Option<PathBuf>) -> anyhow::Result<Vec<SystemConfig>
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let Some(h) = args.holes {
+        anyhow::ensure!(
+            (2..=24).contains(&h),
+            "--holes takes 2 to 24 (Table 1's spread needs two holes or more), got {h}"
+        );
+    }
     fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let pipeline = match args.pipeline {
         PipelineArg::Paper => Pipeline::PAPER,

@@ -29,7 +29,11 @@ fn nominal(k: u64, rng: &mut ChaCha8Rng) -> Evidence {
     let jitter = Normal::new(0.0, 3000.0).unwrap();
     Evidence {
         now: TimeUs(k as i64 * 12_000),
-        markers: [(); 3].map(|_| Some(good(jitter.sample(rng)))),
+        markers: ByRole {
+            drill: Some(good(jitter.sample(rng))),
+            robot_base: Some(good(jitter.sample(rng))),
+            patient: Some(good(jitter.sample(rng))),
+        },
         robot_link_ok: true,
         tracker_quiet_us: 20_000 + (k as i64 % 4) * 10_000,
         patient_motion_mm: noise.sample(rng).abs() * 0.5,
@@ -81,7 +85,7 @@ fn every_fault_stops_within_its_persistence() {
         (
             StopReason::OcclusionTool,
             Box::new(|e| {
-                e.markers[0] = Some(MarkerEvidence {
+                e.markers.drill = Some(MarkerEvidence {
                     status: Status::Missing,
                     age_us: 0,
                 })
@@ -90,7 +94,7 @@ fn every_fault_stops_within_its_persistence() {
         (
             StopReason::OcclusionBase,
             Box::new(|e| {
-                e.markers[1] = Some(MarkerEvidence {
+                e.markers.robot_base = Some(MarkerEvidence {
                     status: Status::OutOfVolume,
                     age_us: 0,
                 })
@@ -98,7 +102,7 @@ fn every_fault_stops_within_its_persistence() {
         ),
         (
             StopReason::OcclusionPatient,
-            Box::new(|e| e.markers[2] = Some(good(110_000.0))),
+            Box::new(|e| e.markers.patient = Some(good(110_000.0))),
         ),
         (StopReason::RobotLink, Box::new(|e| e.robot_link_ok = false)),
         (
@@ -145,7 +149,7 @@ fn a_stop_latches_until_resume_and_holding_never_moves() {
     let mut s = Supervisor::new(limits()).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let mut e = nominal(0, &mut rng);
-    e.markers[0] = Some(MarkerEvidence {
+    e.markers.drill = Some(MarkerEvidence {
         status: Status::Missing,
         age_us: 0,
     });
