@@ -184,7 +184,10 @@ fn register_refuses_bad_input_with_a_message() {
 fn the_demo_refuses_fewer_than_two_holes_before_it_runs() {
     let dir = tempfile::tempdir().unwrap();
     for holes in ["0", "1", "25"] {
-        fails_with(&["demo", "--holes", holes, "--out", s(dir.path())], "--holes");
+        fails_with(
+            &["demo", "--holes", holes, "--out", s(dir.path())],
+            "--holes",
+        );
     }
 }
 

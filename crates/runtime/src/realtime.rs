@@ -435,9 +435,14 @@ fn spawn(name: &str, f: impl FnOnce() + Send + 'static) -> JoinHandle<()> {
         .expect("the operating system refused a device thread")
 }
 
+/// A link dropped without [`Realtime::finish`] (an error ended the session early) still tells
+/// the robot to stop before its threads end.
 impl Drop for Realtime {
     fn drop(&mut self) {
-        self.quit();
+        if self.threads.is_empty() {
+            return;
+        }
+        self.finish();
     }
 }
 

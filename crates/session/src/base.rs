@@ -119,15 +119,17 @@ fn statuses(frames: &[otodrill_devices::TrackerFrame], id: &otodrill_devices::Ma
     parts.join(", ")
 }
 
-/// Turns the TCP from the rotation `at` (from its start, BASE) to `goal`.
+/// Turns the TCP from the rotation `at` (from its start, BASE) to `goal`, the drill's and the
+/// base's markers in view throughout.
 fn turn_to(
     st: &mut Station,
     at: &mut UnitQuaternion<f64>,
     goal: UnitQuaternion<f64>,
-    limits: &StepLimits,
+    (limits, roles): (&StepLimits, &Roles),
 ) -> Result<(), StationError> {
     let w = (goal * at.inverse()).scaled_axis();
-    st.move_by(&Vector3::zeros(), &w, limits)?;
+    let needs = [&roles.drill, &roles.robot_base];
+    st.move_by(&Vector3::zeros(), &w, limits, &needs)?;
     *at = goal;
     Ok(())
 }
@@ -144,7 +146,7 @@ pub fn calibrate(
     for (pose, turn) in TURNS_RAD.iter().enumerate() {
         let devices = |cause| BaseError::Devices { pose, cause };
         let goal = UnitQuaternion::from_scaled_axis(Vector3::from(*turn));
-        turn_to(st, &mut at, goal, limits).map_err(devices)?;
+        turn_to(st, &mut at, goal, (limits, roles)).map_err(devices)?;
         let rest = st
             .record_at_rest(FRAMES_PER_POSE, REST_TIMEOUT_US)
             .map_err(devices)?;
@@ -159,7 +161,7 @@ pub fn calibrate(
             });
         }
     }
-    turn_to(st, &mut at, UnitQuaternion::identity(), limits).map_err(|cause| {
+    turn_to(st, &mut at, UnitQuaternion::identity(), (limits, roles)).map_err(|cause| {
         BaseError::Devices {
             pose: TURNS_RAD.len(),
             cause,

@@ -7,10 +7,10 @@
 
 use nalgebra::{Isometry3, Vector3};
 use otodrill_algorithms::control::steps_within;
-use otodrill_devices::{RobotCommand, RobotState, Sample, TimeUs, TrackerFrame};
+use otodrill_devices::{MarkerId, RobotCommand, RobotState, Sample, TimeUs, TrackerFrame};
 use otodrill_formats::system::SystemConfig;
 use otodrill_geometry::Transform;
-use otodrill_geometry::frames::{Base, Ee};
+use otodrill_geometry::frames::{Base, Cam, Ee};
 use otodrill_runtime::link::Link;
 
 /// Cycles without a robot state after which the robot's link counts as lost.
@@ -31,6 +31,10 @@ pub enum StationError {
     NotSettled(f64),
     #[error("the tracker delivered {got} of {want} frames in {secs:.1} s with the robot at rest")]
     FewFrames { got: usize, want: usize, secs: f64 },
+    #[error("{0} went out of the tracker's view during a move: the robot holds")]
+    MarkerHidden(String),
+    #[error("the tracker sent nothing for {0:.0} ms during a move: the robot holds")]
+    TrackerSilent(f64),
 }
 
 /// How far the robot may move in one cycle (the system file's `robot.max_step_mm` and
@@ -82,6 +86,10 @@ pub struct Station<'a> {
     now: TimeUs,
     robot: Option<RobotState>,
     silent: u32,
+    /// When the last tracker frame arrived, and how long the tracker may stay silent (three of
+    /// its periods).
+    last_frame: TimeUs,
+    tracker_silent_us: i64,
 }
 
 /// What one cycle delivered.
@@ -100,6 +108,8 @@ impl<'a> Station<'a> {
             now,
             robot: None,
             silent: 0,
+            last_frame: now,
+            tracker_silent_us: (3e6 / cfg.tracker.rate_hz).round() as i64,
         }
     }
 
@@ -127,6 +137,9 @@ impl<'a> Station<'a> {
             None => self.silent += 1,
         }
         self.link.send(self.now, command, false);
+        if tap.frame.is_some() {
+            self.last_frame = self.now;
+        }
         if self.silent >= SILENT_CYCLES {
             return Err(StationError::RobotSilent(self.silent));
         }
@@ -147,12 +160,15 @@ impl<'a> Station<'a> {
     }
 
     /// Moves the robot by `translation_mm` and the rotation vector `rotation_rad` (BASE, about
-    /// the TCP) in equal steps within `limits`, one a cycle.
+    /// the TCP) in equal steps within `limits`, one a cycle, while the tracker sees every marker
+    /// of `needs`: a frame without one of them valid, or a silent tracker, ends the move there
+    /// (no further step is sent: the robot holds).
     pub fn move_by(
         &mut self,
         translation_mm: &Vector3<f64>,
         rotation_rad: &Vector3<f64>,
         limits: &StepLimits,
+        needs: &[&MarkerId],
     ) -> Result<(), StationError> {
         let n = steps_within(
             translation_mm,
@@ -165,7 +181,16 @@ impl<'a> Station<'a> {
             rotation_rad: rotation_rad / f64::from(n),
         };
         for _ in 0..n {
-            self.cycle(&command)?;
+            let c = self.cycle(&command)?;
+            if let Some(f) = &c.frame
+                && let Some(hidden) = needs.iter().find(|id| f.pose::<Cam>(id).is_none())
+            {
+                return Err(StationError::MarkerHidden(hidden.0.clone()));
+            }
+            let quiet = self.now.since(self.last_frame);
+            if quiet > self.tracker_silent_us {
+                return Err(StationError::TrackerSilent(quiet as f64 * 1e-3));
+            }
         }
         Ok(())
     }
@@ -228,6 +253,111 @@ impl crate::capture::Hold for Station<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use otodrill_devices::TrackedMarker;
+    use otodrill_runtime::link::Tap;
+
+    /// A robot that answers every cycle and a tracker that sees the drill until cycle `hidden`
+    /// and sends frames until cycle `silent`; it counts the steps the robot was sent.
+    struct Devices {
+        cycle: u32,
+        hidden: u32,
+        silent: u32,
+        steps: u32,
+    }
+
+    fn body(name: &str, t: TimeUs) -> TrackedMarker {
+        TrackedMarker {
+            id: MarkerId(name.into()),
+            pose: Sample::valid(Transform::from_isometry(Isometry3::identity()), t, t),
+            quality: None,
+        }
+    }
+
+    impl Link for Devices {
+        fn now(&self) -> TimeUs {
+            TimeUs(0)
+        }
+        fn exchange(&mut self, t: TimeUs) -> Tap {
+            self.cycle += 1;
+            let mut markers = vec![body("robot-base", t)];
+            if self.cycle < self.hidden {
+                markers.push(body("drill", t));
+            }
+            let frame = (self.cycle < self.silent).then(|| TrackerFrame {
+                frame_number: u64::from(self.cycle),
+                measured_at: t,
+                received_at: t,
+                markers,
+            });
+            let state = RobotState {
+                measured_cp: Transform::from_isometry(Isometry3::identity()),
+                joints_rad: [0.0; 6],
+                cycle: u64::from(self.cycle),
+            };
+            Tap {
+                frame,
+                robot: Some(Sample::valid(state, t, t)),
+                malformed: 0,
+            }
+        }
+        fn send(&mut self, _: TimeUs, command: &RobotCommand, _: bool) {
+            if matches!(command, RobotCommand::Step { .. }) {
+                self.steps += 1;
+            }
+        }
+        fn spindle_at_speed(&mut self) -> bool {
+            false
+        }
+    }
+
+    fn turn(devices: &mut Devices) -> Result<(), StationError> {
+        let cfg = SystemConfig::from_embedded("hannover").unwrap().unwrap();
+        let limits = StepLimits::of(&cfg);
+        let mut st = Station::new(devices, &cfg);
+        let (drill, base) = (MarkerId("drill".into()), MarkerId("robot-base".into()));
+        let w = Vector3::new(0.0, 0.0, 40.0 * limits.max_step_rad);
+        st.move_by(&Vector3::zeros(), &w, &limits, &[&drill, &base])
+    }
+
+    #[test]
+    fn a_move_goes_through_while_its_markers_are_seen() {
+        let mut d = Devices {
+            cycle: 0,
+            hidden: u32::MAX,
+            silent: u32::MAX,
+            steps: 0,
+        };
+        turn(&mut d).unwrap();
+        assert_eq!(d.steps, 40);
+    }
+
+    #[test]
+    fn a_move_stops_at_the_first_frame_without_a_marker_it_needs() {
+        let mut d = Devices {
+            cycle: 0,
+            hidden: 6,
+            silent: u32::MAX,
+            steps: 0,
+        };
+        assert_eq!(
+            turn(&mut d),
+            Err(StationError::MarkerHidden("drill".into()))
+        );
+        assert_eq!(d.steps, 6, "no step after the frame that showed it");
+    }
+
+    #[test]
+    fn a_move_stops_when_the_tracker_falls_silent() {
+        let mut d = Devices {
+            cycle: 0,
+            hidden: u32::MAX,
+            silent: 4,
+            steps: 0,
+        };
+        let e = turn(&mut d).unwrap_err();
+        assert!(matches!(e, StationError::TrackerSilent(_)), "{e}");
+        assert!(d.steps < 40, "{}", d.steps);
+    }
 
     #[test]
     fn the_robot_is_at_rest_after_five_states_in_one_place() {
