@@ -12,6 +12,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use otodrill_devices::{MarkerId, Status, TimeUs, TrackerFrame};
+use otodrill_formats::system::{SystemConfig, TrackerId};
 use otodrill_protocols::dtrack::{Body, Frame, Ts2, encode};
 
 use crate::ndi::sim::SimHandle;
@@ -33,6 +34,25 @@ pub struct DtrackSimConfig {
 }
 
 impl DtrackSimConfig {
+    /// The tools of a system file, each under its `tracker_id` (its DTrack body id; an id no
+    /// tool has is a body never seen), at the system's rate.
+    pub fn for_system(cfg: &SystemConfig) -> Self {
+        let numbered: Vec<(usize, MarkerId)> = cfg
+            .tools
+            .iter()
+            .filter_map(|t| match t.tracker_id {
+                TrackerId::Number(n) => Some((n as usize, MarkerId(t.name.clone()))),
+                TrackerId::Name(_) => None,
+            })
+            .collect();
+        let n = numbered.iter().map(|(i, _)| i + 1).max().unwrap_or(0);
+        let mut bodies: Vec<MarkerId> = (0..n).map(|i| MarkerId(format!("unused-{i}"))).collect();
+        for (i, m) in numbered {
+            bodies[i] = m;
+        }
+        Self::new(bodies, cfg.tracker.rate_hz)
+    }
+
     pub fn new(bodies: Vec<MarkerId>, rate_hz: f64) -> Self {
         Self {
             rate_hz,

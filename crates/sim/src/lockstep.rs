@@ -95,10 +95,6 @@ pub struct Loopback {
     paced: Option<(Instant, TimeUs)>,
 }
 
-fn tool_ids(cfg: &SystemConfig) -> Vec<MarkerId> {
-    cfg.tools.iter().map(|t| MarkerId(t.name.clone())).collect()
-}
-
 fn lo() -> std::net::SocketAddr {
     std::net::SocketAddr::from(([127, 0, 0, 1], 0))
 }
@@ -345,15 +341,9 @@ fn robot_pair(
 }
 
 fn tracker_pair(cfg: &SystemConfig, world: &SharedWorld) -> Result<TrackerPair, LoopbackError> {
-    let ids = tool_ids(cfg);
-    let rate = cfg.tracker.rate_hz;
     match cfg.tracker.kind {
         TrackerKind::Dtrack => {
-            // The simulator numbers the bodies in the system file's order.
-            let spec = TrackerSpec {
-                numbered: (0u32..).zip(ids.iter().map(|m| m.0.clone())).collect(),
-                ..TrackerSpec::of(cfg)?
-            };
+            let spec = TrackerSpec::of(cfg)?;
             let rx = connect::tracker_driver("dtrack://127.0.0.1:0", spec)?
                 .dtrack()
                 .ok_or(LoopbackError::Driver("DTrack receiver"))?;
@@ -362,7 +352,7 @@ fn tracker_pair(cfg: &SystemConfig, world: &SharedWorld) -> Result<TrackerPair, 
                 .map_err(|e| LoopbackError::Io("DTrack receiver", e))?;
             let sim = DtrackSim::new(
                 &to.to_string(),
-                DtrackSimConfig::new(ids, rate),
+                DtrackSimConfig::for_system(cfg),
                 Box::new(world.clone()),
             )
             .map_err(|e| LoopbackError::Io("DTrack simulator", e))?;

@@ -173,7 +173,7 @@ pub fn tracker(
     let rate = cfg.tracker.rate_hz;
     match cfg.tracker.kind {
         TrackerKind::Dtrack => {
-            let config = DtrackSimConfig::new(ids, rate);
+            let config = DtrackSimConfig::for_system(cfg);
             let mut sim =
                 DtrackSim::new(at, config, Box::new(world)).map_err(|e| start("DTrack", at, e))?;
             Ok(Served {
