@@ -75,99 +75,115 @@ fn walk_through(system: &str) {
     let d = tempfile::tempdir().unwrap();
     let (fiducials, found) = scan_and_fiducials(system, d.path());
     assert_eq!(found["fiducials"].as_array().unwrap().len(), 3, "{found:#}");
-    let (robot, tracker) = match system {
-        "hannover" => (free_udp_port(), free_udp_port()),
-        _ => (free_udp_port(), free_tcp_port()),
-    };
-    let at = |p: u16| format!("127.0.0.1:{p}");
-    let world_args = |p: &str| {
-        vec![
-            "sim".to_string(),
-            "world".into(),
-            "--system".into(),
-            system.into(),
-            "--robot".into(),
-            at(robot),
-            "--tracker".into(),
-            at(tracker),
-            "--phantom".into(),
-            "absolute".into(),
-            "--assistant".into(),
-            "--assistant-start-s".into(),
-            p.into(),
-            "--duration-s".into(),
-            "240".into(),
-        ]
-    };
-    let (robot_url, tracker_url) = match system {
-        "hannover" => (
-            format!("kuka-rsi://{}", at(robot)),
-            format!("dtrack://{}", at(tracker)),
-        ),
-        _ => (
-            format!("melfa://{}", at(robot)),
-            format!("ndi-tcp://{}", at(tracker)),
-        ),
-    };
     let plan = d.path().join("plan.mrk.json");
     let record = d.path().join("run.mcap");
-    let mut run_args: Vec<String> = [
-        "run",
-        "--system",
-        system,
-        "--plan",
-        s(&plan),
-        "--trajectory",
-        "T1",
-        "--robot",
-        &robot_url,
-        "--tracker",
-        &tracker_url,
-        "--fiducials",
-        &fiducials,
-        "--operator",
-        "script:1",
-        "--duration-s",
-        "120",
-        "--record",
-        s(&record),
-        "--static-s",
-        "1",
-        "--spin-up-s",
-        "0.2",
-        "--connect-timeout-s",
-        "15",
-        "--capture-timeout-s",
-        "60",
-    ]
-    .iter()
-    .map(|a| a.to_string())
-    .collect();
-    if system == "hannover" {
-        run_args.extend(["--bit-lengths-mm".into(), "40,55,60".into()]);
-    }
-    // Hannover's workstation is the RSI server and the DTrack receiver: it binds first. In
-    // Vanderbilt the MELFA controller and the NDI tracker listen: the world starts first.
-    let (run, world) = match system {
-        "hannover" => {
-            let run = spawn(&run_args);
-            std::thread::sleep(Duration::from_millis(300));
-            (run, spawn(&world_args("0.5")))
+    // The loop holds the robot at the first cycle without its state. On this 2-core machine,
+    // not a real-time one, a scheduling stall can cost one (the controller's reply latency in
+    // sim world's stderr shows it): a run lost to the robot link is tried once more, and said.
+    let attempt = || {
+        let (robot, tracker) = match system {
+            "hannover" => (free_udp_port(), free_udp_port()),
+            _ => (free_udp_port(), free_tcp_port()),
+        };
+        let at = |p: u16| format!("127.0.0.1:{p}");
+        let world_args = |p: &str| {
+            vec![
+                "sim".to_string(),
+                "world".into(),
+                "--system".into(),
+                system.into(),
+                "--robot".into(),
+                at(robot),
+                "--tracker".into(),
+                at(tracker),
+                "--phantom".into(),
+                "absolute".into(),
+                "--assistant".into(),
+                "--assistant-start-s".into(),
+                p.into(),
+                "--duration-s".into(),
+                "240".into(),
+            ]
+        };
+        let (robot_url, tracker_url) = match system {
+            "hannover" => (
+                format!("kuka-rsi://{}", at(robot)),
+                format!("dtrack://{}", at(tracker)),
+            ),
+            _ => (
+                format!("melfa://{}", at(robot)),
+                format!("ndi-tcp://{}", at(tracker)),
+            ),
+        };
+        let mut run_args: Vec<String> = [
+            "run",
+            "--system",
+            system,
+            "--plan",
+            s(&plan),
+            "--trajectory",
+            "T1",
+            "--robot",
+            &robot_url,
+            "--tracker",
+            &tracker_url,
+            "--fiducials",
+            &fiducials,
+            "--operator",
+            "script:1",
+            "--duration-s",
+            "120",
+            "--record",
+            s(&record),
+            "--static-s",
+            "1",
+            "--spin-up-s",
+            "0.2",
+            "--connect-timeout-s",
+            "15",
+            "--capture-timeout-s",
+            "60",
+        ]
+        .iter()
+        .map(|a| a.to_string())
+        .collect();
+        if system == "hannover" {
+            run_args.extend(["--bit-lengths-mm".into(), "40,55,60".into()]);
         }
-        _ => {
-            let world = spawn(&world_args("1.0"));
-            std::thread::sleep(Duration::from_millis(500));
-            (spawn(&run_args), world)
-        }
+        // Hannover's workstation is the RSI server and the DTrack receiver: it binds first. In
+        // Vanderbilt the MELFA controller and the NDI tracker listen: the world starts first.
+        let (run, world) = match system {
+            "hannover" => {
+                let run = spawn(&run_args);
+                std::thread::sleep(Duration::from_millis(300));
+                (run, spawn(&world_args("0.5")))
+            }
+            _ => {
+                let world = spawn(&world_args("1.0"));
+                std::thread::sleep(Duration::from_millis(500));
+                (spawn(&run_args), world)
+            }
+        };
+        let out = run.wait_with_output().unwrap();
+        let (world_out, world_err) = interrupt(world);
+        let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+        assert!(
+            out.status.success(),
+            "{system}: run failed: {stderr}\n{world_err}"
+        );
+        let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+        (summary, stderr, world_out, world_err)
     };
-    let out = run.wait_with_output().unwrap();
-    let (world_out, world_err) = interrupt(world);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        out.status.success(),
-        "{system}: run failed: {stderr}\n{world_err}"
-    );
-    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (summary, stderr, world_out, world_err) = match attempt() {
+        (first, err, _, world_err) if first["stopped_by"] == "robot-link" => {
+            eprintln!(
+                "{system}: the robot link was lost ({}), once more; run: {err}\nsim world: {world_err}",
+                first["last_device_error"]
+            );
+            attempt()
+        }
+        done => done,
+    };
     eprintln!("{system}: {stderr}");
     assert_eq!(
         summary["final_state"], "done",

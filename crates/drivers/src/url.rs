@@ -5,8 +5,12 @@ use std::fmt;
 /// Where a device is and which protocol it speaks.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum DeviceUrl {
-    /// KUKA RSI: we listen on this address; the controller sends to it.
-    KukaRsi { listen: String },
+    /// KUKA RSI: we listen on this address; the controller sends to it. `?peer=IP` names the
+    /// controller: datagrams from any other address are ignored.
+    KukaRsi {
+        listen: String,
+        peer: Option<std::net::IpAddr>,
+    },
     /// Mitsubishi MELFA MXT: the controller's address we send to.
     Melfa { robot: String },
     /// NDI Combined API over TCP (Vega, port 8765).
@@ -28,6 +32,8 @@ pub enum UrlError {
     Address(String),
     #[error("{0:?}: baud must be a number (e.g. ?baud=115200)")]
     Baud(String),
+    #[error("{0:?}: the controller's address must be an IP address (e.g. ?peer=192.168.1.2)")]
+    Peer(String),
 }
 
 /// `HOST:PORT` of a device we connect to (port 1 or more).
@@ -54,9 +60,18 @@ impl DeviceUrl {
             .split_once("://")
             .ok_or_else(|| UrlError::Scheme(url.to_string()))?;
         match scheme {
-            "kuka-rsi" => Ok(Self::KukaRsi {
-                listen: listen_port(url, rest)?,
-            }),
+            "kuka-rsi" => {
+                let (address, query) = rest.split_once('?').unwrap_or((rest, ""));
+                let peer = match query.strip_prefix("peer=") {
+                    Some(ip) => Some(ip.parse().map_err(|_| UrlError::Peer(url.to_string()))?),
+                    None if query.is_empty() => None,
+                    None => return Err(UrlError::Peer(url.to_string())),
+                };
+                Ok(Self::KukaRsi {
+                    listen: listen_port(url, address)?,
+                    peer,
+                })
+            }
             "melfa" => Ok(Self::Melfa {
                 robot: host_port(url, rest)?,
             }),
@@ -89,7 +104,10 @@ impl DeviceUrl {
 impl fmt::Display for DeviceUrl {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::KukaRsi { listen } => write!(f, "kuka-rsi://{listen}"),
+            Self::KukaRsi { listen, peer } => match peer {
+                Some(p) => write!(f, "kuka-rsi://{listen}?peer={p}"),
+                None => write!(f, "kuka-rsi://{listen}"),
+            },
             Self::Melfa { robot } => write!(f, "melfa://{robot}"),
             Self::NdiTcp { host } => write!(f, "ndi-tcp://{host}"),
             Self::NdiSerial { device, baud } => write!(f, "ndi-serial://{device}?baud={baud}"),
@@ -139,10 +157,24 @@ mod tests {
         assert_eq!(
             DeviceUrl::parse("kuka-rsi://127.0.0.1:0").unwrap(),
             DeviceUrl::KukaRsi {
-                listen: "127.0.0.1:0".into()
+                listen: "127.0.0.1:0".into(),
+                peer: None,
             },
             "a listening port of 0 takes a free one"
         );
+        let u = DeviceUrl::parse("kuka-rsi://0.0.0.0:49152?peer=192.168.1.2").unwrap();
+        assert_eq!(
+            u,
+            DeviceUrl::KukaRsi {
+                listen: "0.0.0.0:49152".into(),
+                peer: Some("192.168.1.2".parse().unwrap()),
+            }
+        );
+        assert_eq!(u.to_string(), "kuka-rsi://0.0.0.0:49152?peer=192.168.1.2");
+        assert!(matches!(
+            DeviceUrl::parse("kuka-rsi://0.0.0.0:49152?peer=robot"),
+            Err(UrlError::Peer(_))
+        ));
         assert!(matches!(
             DeviceUrl::parse("ndi-serial:///dev/ttyS0?baud=fast"),
             Err(UrlError::Baud(_))

@@ -169,10 +169,11 @@ impl RobotDriver {
 /// The robot driver for `url` (`kuka-rsi://` or `melfa://`) made with `spec`.
 pub fn robot_driver(url: &str, spec: &RobotSpec) -> Result<RobotDriver, ConnectError> {
     match DeviceUrl::parse(url)? {
-        DeviceUrl::KukaRsi { listen } => {
+        DeviceUrl::KukaRsi { listen, peer } => {
             let config = RsiConfig {
                 cycle_us: spec.link_cycle_us,
                 mode: spec.rsi_mode,
+                controller: peer,
                 ..RsiConfig::default()
             };
             let server = RsiServer::bind(listen.as_str(), config).map_err(|e| open(url, e))?;

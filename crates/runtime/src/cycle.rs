@@ -140,6 +140,14 @@ impl ControlLoop {
         procedure: Procedure,
     ) -> Result<Self, crate::safety::BadLimit> {
         let supervisor = Supervisor::new(config.safety)?;
+        // A zero period would never let the loop's time advance (a recording that says so
+        // would replay for ever).
+        if config.cycle_us <= 0 {
+            return Err(crate::safety::BadLimit("cycle_us"));
+        }
+        if config.fusion.step_us <= 0 {
+            return Err(crate::safety::BadLimit("fusion.step_us"));
+        }
         let window = config.align_cycles as usize + 1;
         let insertion = Insertion {
             depth_mm: -config.standoff_mm,

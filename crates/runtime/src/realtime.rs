@@ -49,7 +49,7 @@ use crate::link::{Link, Tap};
 const POLL_SLICE: Duration = Duration::from_millis(1);
 
 /// How often the tracker's thread polls its driver.
-const TRACKER_POLL: Duration = Duration::from_micros(500);
+const TRACKER_POLL: Duration = Duration::from_millis(1);
 
 /// Link cycles the robot driver is serviced after [`Robot::stop`], so the stop goes out.
 const STOP_CYCLES: i64 = 10;

@@ -105,7 +105,7 @@ pub struct SafetyLimits {
 
 /// Why a set of limits cannot be used.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("safety limit `{0}` must be a finite number > 0 (checks cannot be switched off)")]
+#[error("the loop's `{0}` must be a finite number > 0 (checks cannot be switched off)")]
 pub struct BadLimit(pub &'static str);
 
 impl SafetyLimits {

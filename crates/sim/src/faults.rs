@@ -30,6 +30,10 @@ pub enum Fault {
     NanPose,
 }
 
+/// The latest a fault may start, and the longest it may last, s: a simulated drilling lasts
+/// minutes, and a day keeps every time far inside the microsecond clock's range.
+pub const MAX_FAULT_S: f64 = 86_400.0;
+
 impl Injection {
     /// `FAULT@SECONDS`, e.g. `occlude-tool:0.5@12`, `patient-jump:2@10`, `robot-silent@8`.
     pub fn parse(s: &str) -> Result<Self, String> {
@@ -41,9 +45,12 @@ impl Injection {
             .map_err(|_| format!("{s:?}: {at:?} is not a time in seconds"))?;
         let (name, arg) = f.split_once(':').map_or((f, None), |(n, a)| (n, Some(a)));
         let num = |a: Option<&str>| {
-            a.map(|v| {
-                v.parse::<f64>()
-                    .map_err(|_| format!("{s:?}: {v:?} is not a number"))
+            a.map(|v| match v.parse::<f64>() {
+                Ok(x) if x.is_finite() && (0.0..=MAX_FAULT_S).contains(&x.abs()) => Ok(x),
+                Ok(_) => Err(format!(
+                    "{s:?}: {v:?} must be a number of at most {MAX_FAULT_S}"
+                )),
+                Err(_) => Err(format!("{s:?}: {v:?} is not a number")),
             })
             .transpose()
         };
@@ -64,8 +71,18 @@ impl Injection {
                 ));
             }
         };
-        if !(at_s.is_finite() && at_s >= 0.0) {
-            return Err(format!("{s:?}: the time must be >= 0"));
+        if !(at_s.is_finite() && (0.0..=MAX_FAULT_S).contains(&at_s)) {
+            return Err(format!(
+                "{s:?}: the time must be from 0 to {MAX_FAULT_S} s after the drilling's start"
+            ));
+        }
+        let negative = matches!(
+            fault,
+            Fault::OccludeTool(Some(d)) | Fault::OccludeBase(Some(d)) | Fault::OccludePatient(Some(d))
+                if d < 0.0
+        );
+        if negative {
+            return Err(format!("{s:?}: a duration must be >= 0"));
         }
         Ok(Self { fault, at_s })
     }
@@ -146,5 +163,31 @@ fn inject(
         Fault::RobotGarbage => wire.robot_garbage = true,
         Fault::NanPose => wire.nan_pose = true,
         _ => {}
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn times_and_durations_outside_their_range_are_refused_naming_the_injection() {
+        for bad in [
+            "robot-silent@9.3e12",
+            "robot-silent@-1",
+            "robot-silent@inf",
+            "occlude-tool:-0.5@3",
+            "occlude-tool:1e300@3",
+            "patient-jump:nan@3",
+        ] {
+            let e = Injection::parse(bad).expect_err(bad);
+            assert!(e.contains(bad), "{e}");
+        }
+        let ok = Injection::parse("occlude-tool:0.5@86400").unwrap();
+        assert_eq!(ok.at_s, MAX_FAULT_S);
+        assert!(
+            Injection::parse("patient-jump:-2@10").is_ok(),
+            "a jump may go either way"
+        );
     }
 }

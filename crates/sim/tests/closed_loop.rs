@@ -76,3 +76,20 @@ fn the_loop_drills_along_the_planned_line() {
         let _ = target;
     }
 }
+
+#[test]
+fn a_loop_whose_cycle_or_fusion_step_is_zero_is_refused_rather_than_never_advancing() {
+    let r = common::ready("hannover", 1);
+    let mut zero_step = r.config.clone();
+    zero_step.fusion.step_us = 0;
+    let refused = ControlLoop::new(zero_step, r.setup.clone(), common::prepared()).err();
+    assert_eq!(
+        refused.map(|e| e.0),
+        Some("fusion.step_us"),
+        "a zero fusion step"
+    );
+    let mut zero_cycle = r.config.clone();
+    zero_cycle.cycle_us = 0;
+    let refused = ControlLoop::new(zero_cycle, r.setup, common::prepared()).err();
+    assert_eq!(refused.map(|e| e.0), Some("cycle_us"));
+}

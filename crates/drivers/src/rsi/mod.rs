@@ -26,7 +26,7 @@ pub mod motion;
 
 use crate::robot_poll::outcome;
 use crate::udp::{recv_datagram, wait_readable};
-use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
+use std::net::{IpAddr, SocketAddr, ToSocketAddrs, UdpSocket};
 use std::time::Duration;
 
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -59,6 +59,10 @@ pub struct RsiConfig {
     pub stop_element: bool,
     /// Datagrams longer than this are refused as oversize (default 4096 bytes).
     pub max_datagram: usize,
+    /// The controller's address: datagrams from any other are counted and ignored (any source
+    /// port). Without one the server answers the first sender of a good `<Rob>` and from then
+    /// on only that address.
+    pub controller: Option<IpAddr>,
 }
 
 impl Default for RsiConfig {
@@ -71,6 +75,7 @@ impl Default for RsiConfig {
             decimals: 6,
             stop_element: true,
             max_datagram: 4096,
+            controller: None,
         }
     }
 }
@@ -113,6 +118,8 @@ pub struct RsiStats {
     pub stops_sent: u64,
     /// Times `poll` reported the link lost.
     pub lost: u64,
+    /// Datagrams from another address than the controller's, ignored (no reply, no state).
+    pub foreign: u64,
 }
 
 /// The RSI server. Implements [`Robot`]; see the module documentation.
@@ -132,6 +139,8 @@ pub struct RsiServer {
     last_rx: Option<TimeUs>,
     last_ipoc: Option<u64>,
     peer: Option<SocketAddr>,
+    /// The address answered: the configured controller's, or the first good sender's.
+    controller: Option<IpAddr>,
     stopped: bool,
     stats: RsiStats,
     last_error: Option<RsiDriverError>,
@@ -143,6 +152,11 @@ fn io_err(e: std::io::Error) -> DeviceError {
 }
 
 impl RsiServer {
+    /// The controller's address this server answers, once known.
+    pub fn controller(&self) -> Option<IpAddr> {
+        self.controller
+    }
+
     /// Binds `listen` (e.g. `0.0.0.0:49152`, or `127.0.0.1:0` for an ephemeral port).
     pub fn bind(listen: impl ToSocketAddrs, config: RsiConfig) -> Result<Self, DeviceError> {
         let socket = UdpSocket::bind(listen).map_err(io_err)?;
@@ -156,6 +170,7 @@ impl RsiServer {
             mode: config.mode,
             ..SenFormat::default()
         };
+        let controller = config.controller;
         Ok(Self {
             socket,
             buf: vec![0; config.max_datagram + 1],
@@ -169,6 +184,7 @@ impl RsiServer {
             last_rx: None,
             last_ipoc: None,
             peer: None,
+            controller,
             stopped: false,
             stats: RsiStats::default(),
             last_error: None,
@@ -240,9 +256,14 @@ impl RsiServer {
                 }
             };
             self.stats.received += 1;
+            if self.controller.is_some_and(|ip| ip != from.ip()) {
+                self.stats.foreign += 1;
+                continue;
+            }
             match self.decode(n) {
                 Ok(rob) => {
                     good += 1;
+                    self.controller.get_or_insert(from.ip());
                     if let Some((older, older_from)) = pending.replace((rob, from)) {
                         self.stats.late += 1;
                         self.answer(&older, older_from, now, true);

@@ -1,0 +1,85 @@
+//! The RSI server answers its controller only: a stranger's datagrams, well-formed or not,
+//! get no reply and change nothing (on loopback the stranger sends from 127.0.0.2).
+
+use std::net::UdpSocket;
+use std::time::Duration;
+
+use otodrill_devices::{Robot, TimeUs};
+use otodrill_drivers::rsi::{RsiConfig, RsiServer};
+use otodrill_protocols::rsi::{Ipoc, KukaPose, Rob, encode_rob};
+
+fn rob(ipoc: u64, x_mm: f64) -> Vec<u8> {
+    let r = Rob {
+        ipoc: Ipoc::from_value(ipoc),
+        actual_pose: Some(KukaPose {
+            xyz_mm: [x_mm, 0.0, 900.0],
+            abc_rad: [0.0, 0.0, 0.0],
+        }),
+        ..Rob::default()
+    };
+    let mut out = [0u8; 2048];
+    let n = encode_rob(&r, 4, &mut out).unwrap();
+    out[..n].to_vec()
+}
+
+fn sender(ip: &str) -> UdpSocket {
+    let s = UdpSocket::bind(format!("{ip}:0")).unwrap();
+    s.set_read_timeout(Some(Duration::from_millis(200)))
+        .unwrap();
+    s
+}
+
+/// Delivers what was sent to `server` and lets it answer; the state it took, if any.
+fn serve(server: &mut RsiServer, t: i64) -> Option<f64> {
+    let _ = server.wait_readable(Duration::from_millis(200));
+    std::thread::sleep(Duration::from_millis(5));
+    server
+        .poll(TimeUs(t))
+        .ok()
+        .flatten()
+        .and_then(|s| s.value().map(|v| v.measured_cp.isometry().translation.x))
+}
+
+fn answered(s: &UdpSocket) -> bool {
+    let mut buf = [0u8; 2048];
+    s.recv_from(&mut buf).is_ok()
+}
+
+#[test]
+fn the_first_controller_is_kept_and_a_stranger_is_ignored() {
+    let mut server = RsiServer::bind("127.0.0.1:0", RsiConfig::default()).unwrap();
+    let to = server.local_addr().unwrap();
+    let (controller, stranger) = (sender("127.0.0.1"), sender("127.0.0.2"));
+    controller.send_to(&rob(100, 1.0), to).unwrap();
+    assert_eq!(serve(&mut server, 1_000), Some(1.0));
+    assert!(answered(&controller));
+    assert_eq!(server.controller(), Some("127.0.0.1".parse().unwrap()));
+    // A stranger's larger IPOC would make the controller's next states look out of order.
+    stranger.send_to(&rob(1_000_000, 50.0), to).unwrap();
+    assert_eq!(serve(&mut server, 2_000), None);
+    assert!(!answered(&stranger), "no reply to a stranger");
+    assert_eq!(server.stats().foreign, 1);
+    controller.send_to(&rob(101, 2.0), to).unwrap();
+    assert_eq!(
+        serve(&mut server, 3_000),
+        Some(2.0),
+        "the controller's next state counts"
+    );
+}
+
+#[test]
+fn a_configured_controller_is_the_only_one_answered_even_first() {
+    let config = RsiConfig {
+        controller: Some("127.0.0.2".parse().unwrap()),
+        ..RsiConfig::default()
+    };
+    let mut server = RsiServer::bind("127.0.0.1:0", config).unwrap();
+    let to = server.local_addr().unwrap();
+    let (stranger, controller) = (sender("127.0.0.1"), sender("127.0.0.2"));
+    stranger.send_to(&rob(7, 3.0), to).unwrap();
+    assert_eq!(serve(&mut server, 1_000), None);
+    assert!(!answered(&stranger));
+    controller.send_to(&rob(8, 4.0), to).unwrap();
+    assert_eq!(serve(&mut server, 2_000), Some(4.0));
+    assert!(answered(&controller));
+}
