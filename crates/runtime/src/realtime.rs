@@ -140,6 +140,25 @@ pub enum RealtimeError {
 /// (link time) and what. Formatted only when asked for.
 type DeviceFault = (&'static str, TimeUs, DeviceError);
 
+/// What went wrong on a device's thread.
+#[derive(Default)]
+struct Faults {
+    /// Messages the driver could not decode since the loop's last exchange.
+    malformed: u32,
+    /// The newest other error.
+    error: Option<DeviceFault>,
+}
+
+impl Faults {
+    /// Counts a malformed message or keeps another error.
+    fn note(&mut self, device: &'static str, at: TimeUs, e: DeviceError) {
+        match e {
+            DeviceError::Protocol(_) => self.malformed += 1,
+            other => self.error = Some((device, at, other)),
+        }
+    }
+}
+
 /// The robot's slot: what its thread received and what the loop asked of it.
 #[derive(Default)]
 struct RobotSlot {
@@ -151,9 +170,7 @@ struct RobotSlot {
     stop: bool,
     /// The link is being dropped: the thread ends.
     quit: bool,
-    /// Messages the driver could not decode since the loop's last exchange.
-    malformed: u32,
-    error: Option<DeviceFault>,
+    faults: Faults,
 }
 
 /// The tracker's slot.
@@ -161,8 +178,7 @@ struct RobotSlot {
 struct TrackerSlot {
     frame: Option<TrackerFrame>,
     quit: bool,
-    malformed: u32,
-    error: Option<DeviceFault>,
+    faults: Faults,
 }
 
 /// What one device's thread and the loop share.
@@ -190,14 +206,6 @@ fn link_time(clock: Instant) -> TimeUs {
     TimeUs(clock.elapsed().as_micros() as i64)
 }
 
-/// Counts a malformed message or keeps another error.
-fn note_error(device: &'static str, at: TimeUs, e: DeviceError) -> (u32, Option<DeviceFault>) {
-    match e {
-        DeviceError::Protocol(_) => (1, None),
-        other => (0, Some((device, at, other))),
-    }
-}
-
 /// The robot's thread: waits for each controller message and answers it with the loop's newest
 /// command (or the stop), until told to quit.
 fn serve_robot(mut robot: Box<dyn RealtimeRobot>, shared: Arc<Shared<RobotSlot>>, clock: Instant) {
@@ -223,17 +231,16 @@ fn serve_robot(mut robot: Box<dyn RealtimeRobot>, shared: Arc<Shared<RobotSlot>>
         };
         let polled = robot.poll(now);
         let mut s = shared.lock();
-        for e in [handed.err(), polled.as_ref().err().cloned()]
-            .into_iter()
-            .flatten()
-        {
-            let (malformed, error) = note_error("robot", now, e);
-            s.malformed += malformed;
-            s.error = error.or(s.error.take());
+        if let Err(e) = handed {
+            s.faults.note("robot", now, e);
         }
-        if let Ok(Some(state)) = polled {
-            s.state = Some(state);
-            shared.arrived.notify_all();
+        match polled {
+            Ok(Some(state)) => {
+                s.state = Some(state);
+                shared.arrived.notify_all();
+            }
+            Ok(None) => {}
+            Err(e) => s.faults.note("robot", now, e),
         }
         drop(s);
         if waited.is_err() {
@@ -256,9 +263,7 @@ fn serve_tracker(mut tracker: RealtimeTracker, shared: Arc<Shared<TrackerSlot>>,
                 Ok(Some(f)) => s.frame.replace(f),
                 Ok(None) => None,
                 Err(e) => {
-                    let (malformed, error) = note_error("tracker", now, e);
-                    s.malformed += malformed;
-                    s.error = error.or(s.error.take());
+                    s.faults.note("tracker", now, e);
                     None
                 }
             }
@@ -335,8 +340,8 @@ impl Realtime {
     /// The last error a driver reported other than a malformed message (a lost link, say), on
     /// the loop's time.
     pub fn last_error(&self) -> Option<String> {
-        let robot = self.robot.lock().error.clone();
-        let tracker = self.tracker.lock().error.clone();
+        let robot = self.robot.lock().faults.error.clone();
+        let tracker = self.tracker.lock().faults.error.clone();
         let (device, at, e) = match (robot, tracker) {
             (Some(r), Some(t)) => Some(if t.1 > r.1 { t } else { r }),
             (r, t) => r.or(t),
@@ -368,11 +373,11 @@ impl Realtime {
         {
             let mut r = self.robot.lock();
             r.state = None;
-            r.malformed = 0;
+            r.faults.malformed = 0;
         }
         let old = {
             let mut t = self.tracker.lock();
-            t.malformed = 0;
+            t.faults.malformed = 0;
             t.frame.take()
         };
         drop(old);
@@ -424,7 +429,10 @@ impl Realtime {
                 .unwrap_or_else(PoisonError::into_inner)
                 .0;
         }
-        (slot.state.take(), std::mem::take(&mut slot.malformed))
+        (
+            slot.state.take(),
+            std::mem::take(&mut slot.faults.malformed),
+        )
     }
 }
 
@@ -466,7 +474,7 @@ impl Link for Realtime {
         }
         let (frame, tracker_malformed) = {
             let mut s = self.tracker.lock();
-            (s.frame.take(), std::mem::take(&mut s.malformed))
+            (s.frame.take(), std::mem::take(&mut s.faults.malformed))
         };
         let malformed = robot_malformed + tracker_malformed;
         self.stats.malformed += u64::from(malformed);

@@ -3,7 +3,10 @@
 //! arriving on the controller's socket. A histogram at 1 µs resolution up to 20 ms (about
 //! 80 KB, whatever the run's length); a reply later than that counts as over the range.
 
-use std::time::Duration;
+use std::net::UdpSocket;
+use std::time::{Duration, Instant};
+
+use otodrill_drivers::udp::wait_readable;
 
 /// The range the histogram resolves, µs; a KUKA RSI cycle is 4 or 12 ms, MXT's 7.1 ms.
 const RANGE_US: usize = 20_000;
@@ -78,6 +81,21 @@ impl ReplyLatency {
             p99_us: self.quantile_us(0.99),
             p999_us: self.quantile_us(0.999),
             max_us: (self.n > 0).then_some(self.max_us),
+        }
+    }
+}
+
+/// Waits on `socket` until something is readable (true) or `deadline` passes (false): a
+/// simulated controller waits so until its next cycle, reading each reply the moment it arrives.
+pub fn readable_before(socket: &UdpSocket, deadline: Instant) -> bool {
+    let Some(left) = deadline.checked_duration_since(Instant::now()) else {
+        return false;
+    };
+    match wait_readable(socket, left) {
+        Ok(ready) => ready,
+        Err(_) => {
+            std::thread::sleep(left);
+            false
         }
     }
 }

@@ -18,7 +18,7 @@ use otodrill_drivers::melfa::MelfaDriver;
 use otodrill_drivers::ndi::NdiTracker;
 use otodrill_drivers::rsi::{Limited, RsiServer};
 use otodrill_drivers::url::DeviceUrl;
-use otodrill_formats::system::{RobotKind, SystemConfig, TrackerId, TrackerKind};
+use otodrill_formats::system::{RobotKind, SystemConfig, TrackerKind};
 use otodrill_runtime::connect::{self, RobotSpec, TrackerSpec};
 use otodrill_runtime::realtime::RealtimeRobot;
 use otodrill_world::seam::SharedWorld;
@@ -49,8 +49,6 @@ pub enum LoopbackError {
     NoRobot,
     #[error("the NDI simulator's thread failed during setup")]
     NdiSetup,
-    #[error("a tool definition: {0}")]
-    ToolDefinition(otodrill_formats::FormatError),
     #[error(transparent)]
     Connect(#[from] otodrill_runtime::connect::ConnectError),
     #[error("the device factory made another driver than the {0}")]
@@ -370,26 +368,23 @@ fn tracker_pair(cfg: &SystemConfig, world: &SharedWorld) -> Result<TrackerPair, 
 /// passive tools are loaded from their definition files, as at a site, and the simulator
 /// identifies each by the geometry uploaded; tools with a port number are wired there.
 fn ndi_pair(cfg: &SystemConfig, world: &SharedWorld) -> Result<TrackerPair, LoopbackError> {
-    let rate = cfg.tracker.rate_hz;
-    let roms = otodrill_runtime::connect::rom_tools(cfg).map_err(LoopbackError::ToolDefinition)?;
-    let passive: Vec<MarkerId> = roms
+    // The workstation's tracker as the factory makes it: the simulator is told the same tools.
+    let spec = TrackerSpec::of(cfg)?;
+    let passive: Vec<MarkerId> = spec
+        .roms
         .iter()
         .filter_map(|r| r.name.clone().map(MarkerId))
         .collect();
-    let wired: Vec<(u8, MarkerId)> = cfg
-        .tools
+    let wired: Vec<(u8, MarkerId)> = spec
+        .numbered
         .iter()
-        .filter_map(|t| match t.tracker_id {
-            TrackerId::Number(h) => Some((u8::try_from(h).ok()?, MarkerId(t.name.clone()))),
-            TrackerId::Name(_) => None,
-        })
+        .filter_map(|(h, name)| Some((u8::try_from(*h).ok()?, MarkerId(name.clone()))))
         .collect();
-    let geometry = crate::ndi::geometry_of(cfg);
     let config = NdiDeviceConfig {
-        rate_hz: rate,
-        wired: wired.clone(),
+        rate_hz: cfg.tracker.rate_hz,
+        wired,
         passive,
-        geometry,
+        geometry: crate::ndi::geometry_of(cfg),
     };
     let device = NdiDevice::new(config, Box::new(world.clone()));
     let sim = NdiSim::tcp("127.0.0.1:0", device).map_err(|e| LoopbackError::Io("NDI sim", e))?;
@@ -397,7 +392,7 @@ fn ndi_pair(cfg: &SystemConfig, world: &SharedWorld) -> Result<TrackerPair, Loop
         host: sim.address(),
     };
     let handle = sim.spawn();
-    let host = connect::tracker_driver(&url.to_string(), TrackerSpec::of(cfg)?)?
+    let host = connect::tracker_driver(&url.to_string(), spec)?
         .ndi()
         .ok_or(LoopbackError::Driver("NDI host"))?;
     let sim = handle.stop().ok_or(LoopbackError::NdiSetup)?;

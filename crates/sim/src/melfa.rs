@@ -24,9 +24,9 @@ use otodrill_protocols::mxt::{
 
 use crate::seam::RobotTruth;
 use otodrill_drivers::rsi::motion::{apply_increment, clamp_increment, increment_between, split6};
-use otodrill_drivers::udp::{recv_datagram, wait_readable};
+use otodrill_drivers::udp::recv_datagram;
 
-use crate::latency::ReplyLatency;
+use crate::latency::{ReplyLatency, readable_before};
 
 /// Settings of the simulated controller.
 #[derive(Debug, Clone, PartialEq)]
@@ -378,12 +378,8 @@ impl<T: RobotTruth> MelfaSim<T> {
 
     /// Until `deadline`, reads each command the moment it arrives, so its latency is measured.
     fn read_commands_until(&mut self, deadline: Instant) {
-        while let Some(left) = deadline.checked_duration_since(Instant::now()) {
-            match wait_readable(&self.socket, left) {
-                Ok(true) => self.read_commands(true),
-                Ok(false) => return,
-                Err(_) => return std::thread::sleep(left),
-            }
+        while readable_before(&self.socket, deadline) {
+            self.read_commands(true);
         }
     }
 }

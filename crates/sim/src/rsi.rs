@@ -29,9 +29,9 @@ use crate::seam::RobotTruth;
 use otodrill_drivers::rsi::motion::{
     apply_increment, clamp_increment, increment_between, increment6,
 };
-use otodrill_drivers::udp::{recv_datagram, wait_readable};
+use otodrill_drivers::udp::recv_datagram;
 
-use crate::latency::ReplyLatency;
+use crate::latency::{ReplyLatency, readable_before};
 
 /// How the RSI `Timeout` limit counts late replies. No public source says whether RSI 3.x and
 /// later count them consecutively or since `RSI_ON`, so both are offered.
@@ -434,12 +434,8 @@ impl<T: RobotTruth> RsiSim<T> {
 
     /// Until `deadline`, reads each reply the moment it arrives, so its latency is measured.
     fn read_replies_until(&mut self, deadline: Instant) {
-        while let Some(left) = deadline.checked_duration_since(Instant::now()) {
-            match wait_readable(&self.socket, left) {
-                Ok(true) => self.read_replies(true),
-                Ok(false) => return,
-                Err(_) => return std::thread::sleep(left),
-            }
+        while readable_before(&self.socket, deadline) {
+            self.read_replies(true);
         }
     }
 }

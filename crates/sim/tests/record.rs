@@ -14,7 +14,7 @@ use otodrill_runtime::record::{
     Recorder, START_TOPIC, replay,
 };
 use otodrill_runtime::recorder_thread::RecorderThread;
-use otodrill_runtime::virtual_time::{run, steady_operator};
+use otodrill_runtime::virtual_time::{RunSummary, run, steady_operator};
 use otodrill_sim::link::Direct;
 use otodrill_world::seam::SharedWorld;
 
@@ -33,13 +33,14 @@ impl<F: Fn(TimeUs, f64) -> HmiInput> Operator for Hmi<F> {
 }
 
 /// Runs the loop against the world for `cycles` cycles (through [`run`] and the direct link)
-/// with the operator's input `hmi`, recording it at `path`; the states it went through and
-/// the number of motion commands, or the recorder's first error.
-fn record(
+/// with the operator's input `hmi`, each cycle handed to the recorder `wrap` makes of the
+/// recording created at `path`; the run's summary and that recorder.
+fn run_recorded<R: CycleRecorder>(
     path: &Path,
     cycles: usize,
     hmi: impl Fn(TimeUs, f64) -> HmiInput,
-) -> Result<(Vec<State>, usize), RecordError> {
+    wrap: impl FnOnce(Recorder) -> R,
+) -> Result<(RunSummary, R), RecordError> {
     let common::Ready {
         world,
         setup,
@@ -47,7 +48,7 @@ fn record(
         ..
     } = common::ready("hannover", 3);
     let procedure = common::prepared();
-    let mut recorder = Recorder::create(path, &config, &setup, &procedure)?;
+    let mut recorder = wrap(Recorder::create(path, &config, &setup, &procedure)?);
     let mut lp = ControlLoop::new(config, setup, procedure).unwrap();
     let cycle_us = lp.config().cycle_us;
     let until = TimeUs(world.now().0 + cycle_us * cycles as i64);
@@ -57,9 +58,20 @@ fn record(
         &mut lp,
         &mut Hmi(hmi),
         until,
-        Some(&mut recorder as &mut dyn otodrill_runtime::record::CycleRecorder),
+        Some(&mut recorder as &mut dyn CycleRecorder),
         &mut (),
     );
+    Ok((s, recorder))
+}
+
+/// [`run_recorded`] straight into the file; the states it went through and the number of
+/// motion commands, or the recorder's first error.
+fn record(
+    path: &Path,
+    cycles: usize,
+    hmi: impl Fn(TimeUs, f64) -> HmiInput,
+) -> Result<(Vec<State>, usize), RecordError> {
+    let (s, recorder) = run_recorded(path, cycles, hmi, |r| r)?;
     if let Some(e) = s.record_error {
         return Err(RecordError::NotExact { what: e });
     }
@@ -187,21 +199,9 @@ fn a_value_json_cannot_carry_is_refused_not_written_as_null() {
 fn a_replay_stops_at_the_first_gap_and_says_so() {
     let d = tempfile::tempdir().unwrap();
     let path = d.path().join("gap.mcap");
-    let common::Ready {
-        world,
-        setup,
-        config,
-        ..
-    } = common::ready("hannover", 3);
-    let procedure = common::prepared();
-    let mut recorder = Recorder::create(&path, &config, &setup, &procedure).unwrap();
-    let mut lp = ControlLoop::new(config, setup, procedure).unwrap();
-    let cycle_us = lp.config().cycle_us;
-    let start = world.now();
-    let mut link = Direct::new(SharedWorld::new(world));
     // 300 cycles, the recorder missing cycles 100 to 109.
-    struct Gappy<'a>(&'a mut Recorder, u64);
-    impl CycleRecorder for Gappy<'_> {
+    struct Gappy(Recorder, u64);
+    impl CycleRecorder for Gappy {
         fn cycle(&mut self, i: RecordedInputs, o: &Outputs) -> Result<(), RecordError> {
             self.1 += 1;
             match self.1 {
@@ -214,16 +214,7 @@ fn a_replay_stops_at_the_first_gap_and_says_so() {
             }
         }
     }
-    let until = TimeUs(start.0 + cycle_us * 300);
-    let mut gappy = Gappy(&mut recorder, 0);
-    let s = run(
-        &mut link,
-        &mut lp,
-        &mut Hmi(steady),
-        until,
-        Some(&mut gappy as &mut dyn CycleRecorder),
-        &mut (),
-    );
+    let (s, Gappy(recorder, _)) = run_recorded(&path, 300, steady, |r| Gappy(r, 0)).unwrap();
     assert!(s.record_error.is_none());
     recorder.finish().unwrap();
     let r = replay(&path, &GainOverrides::default()).unwrap();
@@ -240,27 +231,7 @@ fn a_replay_stops_at_the_first_gap_and_says_so() {
 fn a_recorder_thread_that_falls_behind_drops_and_counts_rather_than_waits() {
     let d = tempfile::tempdir().unwrap();
     let path = d.path().join("thread.mcap");
-    let common::Ready {
-        world,
-        setup,
-        config,
-        ..
-    } = common::ready("hannover", 3);
-    let procedure = common::prepared();
-    let recorder = Recorder::create(&path, &config, &setup, &procedure).unwrap();
-    let mut thread = RecorderThread::spawn(recorder, 1);
-    let mut lp = ControlLoop::new(config, setup, procedure).unwrap();
-    let cycle_us = lp.config().cycle_us;
-    let until = TimeUs(world.now().0 + cycle_us * 1000);
-    let mut link = Direct::new(SharedWorld::new(world));
-    let s = run(
-        &mut link,
-        &mut lp,
-        &mut Hmi(steady),
-        until,
-        Some(&mut thread as &mut dyn CycleRecorder),
-        &mut (),
-    );
+    let (s, thread) = run_recorded(&path, 1000, steady, |r| RecorderThread::spawn(r, 1)).unwrap();
     assert!(s.record_error.is_none());
     let dropped = thread.dropped();
     let stats = thread.finish().unwrap();
