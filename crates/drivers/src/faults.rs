@@ -27,9 +27,15 @@ pub enum FaultKind {
     Lost,
     /// A socket or serial-line error.
     Io,
+    /// A datagram from another address than the device's: ignored.
+    Foreign,
+    /// A time stamp far off the device's clock mapping: the frame is timed by its arrival.
+    ClockOutlier,
+    /// A body beyond the bounded set of known bodies: ignored.
+    TooManyBodies,
 }
 
-const KINDS: [FaultKind; 9] = [
+const KINDS: [FaultKind; 12] = [
     FaultKind::Truncated,
     FaultKind::Oversize,
     FaultKind::BadCrc,
@@ -39,7 +45,13 @@ const KINDS: [FaultKind; 9] = [
     FaultKind::RepeatedFrame,
     FaultKind::Lost,
     FaultKind::Io,
+    FaultKind::Foreign,
+    FaultKind::ClockOutlier,
+    FaultKind::TooManyBodies,
 ];
+
+/// Kinds a flood of datagrams repeats: counted every time, logged the first.
+const LOGGED_ONCE: [FaultKind; 2] = [FaultKind::Foreign, FaultKind::TooManyBodies];
 
 impl FaultKind {
     pub fn name(self) -> &'static str {
@@ -53,6 +65,9 @@ impl FaultKind {
             FaultKind::RepeatedFrame => "repeated_frame",
             FaultKind::Lost => "lost",
             FaultKind::Io => "io",
+            FaultKind::Foreign => "foreign",
+            FaultKind::ClockOutlier => "clock_outlier",
+            FaultKind::TooManyBodies => "too_many_bodies",
         }
     }
 
@@ -83,6 +98,9 @@ impl FaultLog {
         }
         if kind == FaultKind::RepeatedFrame {
             return; // counted, not worth a log line each
+        }
+        if LOGGED_ONCE.contains(&kind) && self.count(kind) > 1 {
+            return; // what a flood repeats is logged the first time only
         }
         if self.recent.len() >= FAULT_LOG_LEN {
             self.recent.pop_front();
@@ -116,6 +134,14 @@ impl FaultLog {
     /// The newest fault messages, oldest first.
     pub fn recent(&self) -> impl Iterator<Item = &str> {
         self.recent.iter().map(String::as_str)
+    }
+
+    /// Logs `message` without counting a fault (a notice, e.g. which sender was kept).
+    pub fn note(&mut self, message: impl Into<String>) {
+        if self.recent.len() >= FAULT_LOG_LEN {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(message.into());
     }
 
     /// Removes and returns the logged messages (the counts stay).

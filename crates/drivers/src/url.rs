@@ -17,8 +17,12 @@ pub enum DeviceUrl {
     NdiTcp { host: String },
     /// NDI Combined API over a serial line, with the baud rate to switch to after COMM.
     NdiSerial { device: String, baud: u32 },
-    /// ART DTrack: we listen on this address for its UDP frames.
-    Dtrack { listen: String },
+    /// ART DTrack: we listen on this address for its UDP frames. `?peer=IP` names the tracker's
+    /// computer: datagrams from any other address are ignored.
+    Dtrack {
+        listen: String,
+        peer: Option<std::net::IpAddr>,
+    },
 }
 
 /// Why a URL is not a device.
@@ -32,7 +36,7 @@ pub enum UrlError {
     Address(String),
     #[error("{0:?}: baud must be a number (e.g. ?baud=115200)")]
     Baud(String),
-    #[error("{0:?}: the controller's address must be an IP address (e.g. ?peer=192.168.1.2)")]
+    #[error("{0:?}: the device's address must be an IP address (e.g. ?peer=192.168.1.2)")]
     Peer(String),
 }
 
@@ -54,6 +58,17 @@ fn listen_port(url: &str, rest: &str) -> Result<String, UrlError> {
     }
 }
 
+/// `LISTEN:PORT[?peer=IP]`: where we listen, and the one address we take datagrams from.
+fn listen_and_peer(url: &str, rest: &str) -> Result<(String, Option<std::net::IpAddr>), UrlError> {
+    let (address, query) = rest.split_once('?').unwrap_or((rest, ""));
+    let peer = match query.strip_prefix("peer=") {
+        Some(ip) => Some(ip.parse().map_err(|_| UrlError::Peer(url.to_string()))?),
+        None if query.is_empty() => None,
+        None => return Err(UrlError::Peer(url.to_string())),
+    };
+    Ok((listen_port(url, address)?, peer))
+}
+
 impl DeviceUrl {
     pub fn parse(url: &str) -> Result<Self, UrlError> {
         let (scheme, rest) = url
@@ -61,16 +76,8 @@ impl DeviceUrl {
             .ok_or_else(|| UrlError::Scheme(url.to_string()))?;
         match scheme {
             "kuka-rsi" => {
-                let (address, query) = rest.split_once('?').unwrap_or((rest, ""));
-                let peer = match query.strip_prefix("peer=") {
-                    Some(ip) => Some(ip.parse().map_err(|_| UrlError::Peer(url.to_string()))?),
-                    None if query.is_empty() => None,
-                    None => return Err(UrlError::Peer(url.to_string())),
-                };
-                Ok(Self::KukaRsi {
-                    listen: listen_port(url, address)?,
-                    peer,
-                })
+                let (listen, peer) = listen_and_peer(url, rest)?;
+                Ok(Self::KukaRsi { listen, peer })
             }
             "melfa" => Ok(Self::Melfa {
                 robot: host_port(url, rest)?,
@@ -78,9 +85,10 @@ impl DeviceUrl {
             "ndi-tcp" => Ok(Self::NdiTcp {
                 host: host_port(url, rest)?,
             }),
-            "dtrack" => Ok(Self::Dtrack {
-                listen: listen_port(url, rest)?,
-            }),
+            "dtrack" => {
+                let (listen, peer) = listen_and_peer(url, rest)?;
+                Ok(Self::Dtrack { listen, peer })
+            }
             "ndi-serial" => {
                 let (device, query) = rest.split_once('?').unwrap_or((rest, ""));
                 if device.is_empty() {
@@ -111,7 +119,10 @@ impl fmt::Display for DeviceUrl {
             Self::Melfa { robot } => write!(f, "melfa://{robot}"),
             Self::NdiTcp { host } => write!(f, "ndi-tcp://{host}"),
             Self::NdiSerial { device, baud } => write!(f, "ndi-serial://{device}?baud={baud}"),
-            Self::Dtrack { listen } => write!(f, "dtrack://{listen}"),
+            Self::Dtrack { listen, peer } => match peer {
+                Some(p) => write!(f, "dtrack://{listen}?peer={p}"),
+                None => write!(f, "dtrack://{listen}"),
+            },
         }
     }
 }
@@ -173,6 +184,12 @@ mod tests {
         assert_eq!(u.to_string(), "kuka-rsi://0.0.0.0:49152?peer=192.168.1.2");
         assert!(matches!(
             DeviceUrl::parse("kuka-rsi://0.0.0.0:49152?peer=robot"),
+            Err(UrlError::Peer(_))
+        ));
+        let u = DeviceUrl::parse("dtrack://10.0.0.1:5000?peer=10.0.0.2").unwrap();
+        assert_eq!(u.to_string(), "dtrack://10.0.0.1:5000?peer=10.0.0.2");
+        assert!(matches!(
+            DeviceUrl::parse("dtrack://10.0.0.1:5000?from=10.0.0.2"),
             Err(UrlError::Peer(_))
         ));
         assert!(matches!(

@@ -85,6 +85,10 @@ pub struct RobotConfig {
     /// `udp://ip:port`: for RSI the address we bind (the controller sends to it), for MELFA the
     /// controller's address we send to.
     pub url: String,
+    /// RSI only: the controller's IP address. The server answers datagrams from it alone (any
+    /// source port); without it, the first sender of a good datagram is kept.
+    #[serde(default)]
+    pub controller_ip: Option<std::net::IpAddr>,
     /// Period of the correction loop: one correction per cycle.
     pub cycle_ms: f64,
     /// Period of the link itself where it differs (MELFA: the MXT link runs faster than the
@@ -123,6 +127,10 @@ pub struct TrackerConfig {
     /// DTrack: `udp://ip:port` we bind. NDI: `serial:///dev/ttyUSB0?baud=115200` or
     /// `tcp://host:8765`.
     pub url: String,
+    /// DTrack only: the IP address of the tracker's computer. The receiver takes datagrams
+    /// from it alone; without it, the first sender of a good frame is kept.
+    #[serde(default)]
+    pub sender_ip: Option<std::net::IpAddr>,
     pub rate_hz: f64,
     /// How old a frame is when it arrives: the instant it describes to its arrival, ms.
     pub latency_ms: f64,
@@ -499,6 +507,12 @@ impl SystemConfig {
                 }
             }
             RobotKind::MelfaMxt => {
+                if r.controller_ip.is_some() {
+                    return Err(issue(
+                        "robot.controller_ip",
+                        "applies to kind = \"kuka-rsi\" only: the MELFA driver sends to robot.url and takes replies from that address alone",
+                    ));
+                }
                 if r.correction_mode.is_some() {
                     return Err(issue(
                         "robot.correction_mode",
@@ -534,10 +548,16 @@ impl SystemConfig {
         let endpoint = Endpoint::parse(&t.url).map_err(|m| issue("tracker.url", m))?;
         match (t.kind, &endpoint) {
             (TrackerKind::Dtrack, Endpoint::Udp { .. }) => {}
+            (TrackerKind::Ndi, _) if t.sender_ip.is_some() => {
+                return Err(issue(
+                    "tracker.sender_ip",
+                    "applies to kind = \"dtrack\" only: NDI trackers are a serial line or a TCP connection we open",
+                ));
+            }
             (TrackerKind::Dtrack, _) => {
                 return Err(issue(
                     "tracker.url",
-                    "DTrack sends UDP: use udp://0.0.0.0:5000 (the port set in DTrack)",
+                    "DTrack sends UDP: use udp://ADDRESS:5000 (this computer's address on the tracker's network, the port set in DTrack)",
                 ));
             }
             (TrackerKind::Ndi, Endpoint::Serial { baud, .. }) => {

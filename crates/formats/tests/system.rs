@@ -29,16 +29,18 @@ fn hannover_parses_with_the_papers_numbers() {
     assert_eq!(
         c.robot_endpoint().unwrap(),
         Endpoint::Udp {
-            host: "0.0.0.0".into(),
+            host: "192.168.1.10".into(),
             port: 49152
         }
     );
+    assert_eq!(c.robot.controller_ip, Some("192.168.1.2".parse().unwrap()));
+    assert_eq!(c.tracker.sender_ip, Some("192.168.2.2".parse().unwrap()));
     assert_eq!(c.tracker.kind, TrackerKind::Dtrack);
     assert_eq!((c.tracker.rate_hz, c.tracker.latency_ms), (25.0, 40.0));
     assert_eq!(
         c.tracker_endpoint().unwrap(),
         Endpoint::Udp {
-            host: "0.0.0.0".into(),
+            host: "192.168.2.10".into(),
             port: 5000
         }
     );
@@ -148,8 +150,16 @@ fn out_of_range_values_are_refused_naming_the_key() {
             "",
             "robot.correction_mode",
         ),
-        ("udp://0.0.0.0:5000", "tcp://0.0.0.0:5000", "tracker.url"),
-        ("udp://0.0.0.0:49152", "udp://0.0.0.0:0", "robot.url"),
+        (
+            "udp://192.168.2.10:5000",
+            "tcp://192.168.2.10:5000",
+            "tracker.url",
+        ),
+        (
+            "udp://192.168.1.10:49152",
+            "udp://192.168.1.10:0",
+            "robot.url",
+        ),
         ("max_step_mm = 0.1", "max_step_mm = 0", "robot.max_step_mm"),
         ("tracker_id = 3", "tracker_id = 2", "tools[3].tracker_id"),
         (
@@ -210,6 +220,16 @@ fn melfa_and_ndi_specific_rules() {
             "tracker.url",
         ),
         ("tip_mm = [0, 0, -130]", "", "tools[3].tip_mm"),
+        (
+            "cycle_ms = 40",
+            "cycle_ms = 40\ncontroller_ip = \"192.168.0.20\"",
+            "robot.controller_ip",
+        ),
+        (
+            "rate_hz = 25 ",
+            "rate_hz = 25\nsender_ip = \"192.168.0.30\"",
+            "tracker.sender_ip",
+        ),
     ];
     for (from, to, key) in cases {
         assert!(v.contains(from), "fixture lacks {from:?}");

@@ -63,7 +63,16 @@ fn system_url(device: &'static str, url: &str, scheme: &str) -> Result<String, C
     Ok(format!("{scheme}://{rest}"))
 }
 
-/// The robot's URL: `flag` (`--robot`) if given, else the system file's `robot.url`.
+/// `url` with `?peer=IP` when the system file names the one address to take datagrams from.
+fn with_peer(url: String, peer: Option<std::net::IpAddr>) -> String {
+    match peer {
+        Some(ip) if !url.contains('?') => format!("{url}?peer={ip}"),
+        _ => url,
+    }
+}
+
+/// The robot's URL: `flag` (`--robot`) if given, else the system file's `robot.url` with its
+/// `controller_ip` (a flag names its own `?peer=`: it replaces the address and its peer).
 pub fn robot_url(flag: Option<&str>, cfg: &SystemConfig) -> Result<String, ConnectError> {
     if let Some(f) = flag {
         return Ok(f.to_string());
@@ -72,7 +81,23 @@ pub fn robot_url(flag: Option<&str>, cfg: &SystemConfig) -> Result<String, Conne
         RobotKind::KukaRsi => "kuka-rsi",
         RobotKind::MelfaMxt => "melfa",
     };
-    system_url("robot", &cfg.robot.url, scheme)
+    let url = system_url("robot", &cfg.robot.url, scheme)?;
+    Ok(with_peer(url, cfg.robot.controller_ip))
+}
+
+/// The warning for a listening device URL that names no peer (`kuka-rsi://`, `dtrack://`
+/// without `?peer=IP`): its driver keeps the first sender of a good datagram and ignores the
+/// rest, so a stranger heard first would be the one answered.
+pub fn unpinned_warning(url: &str) -> Option<String> {
+    let key = match DeviceUrl::parse(url).ok()? {
+        DeviceUrl::KukaRsi { peer: None, .. } => "[robot] controller_ip",
+        DeviceUrl::Dtrack { peer: None, .. } => "[tracker] sender_ip",
+        _ => return None,
+    };
+    Some(format!(
+        "{url} names no peer: the first sender of a good datagram is kept and every other \
+         address ignored; name the device with ?peer=IP or the system file's {key}"
+    ))
 }
 
 /// The tracker's URL: `flag` (`--tracker`) if given, else the system file's `tracker.url`.
@@ -86,7 +111,8 @@ pub fn tracker_url(flag: Option<&str>, cfg: &SystemConfig) -> Result<String, Con
         (TrackerKind::Ndi, Some("serial" | "ndi-serial")) => "ndi-serial",
         (TrackerKind::Ndi, _) => "ndi-tcp",
     };
-    system_url("tracker", url, scheme)
+    let url = system_url("tracker", url, scheme)?;
+    Ok(with_peer(url, cfg.tracker.sender_ip))
 }
 
 /// The system's NDI passive tools: each one's definition file and name.
@@ -321,7 +347,7 @@ impl TrackerDriver {
 /// The tracker driver for `url` (`dtrack://`, `ndi-tcp://`, `ndi-serial://`) made with `spec`.
 pub fn tracker_driver(url: &str, spec: TrackerSpec) -> Result<TrackerDriver, ConnectError> {
     match DeviceUrl::parse(url)? {
-        DeviceUrl::Dtrack { listen } => {
+        DeviceUrl::Dtrack { listen, peer } => {
             if !spec.roms.is_empty() {
                 return Err(open(url, "tool-definition files are for NDI trackers"));
             }
@@ -329,6 +355,7 @@ pub fn tracker_driver(url: &str, spec: TrackerSpec) -> Result<TrackerDriver, Con
                 rate_hz: spec.rate_hz.unwrap_or(25.0),
                 latency_us: spec.latency_us,
                 names: spec.numbered,
+                sender: peer,
             };
             let rx = DtrackTracker::bind(listen.as_str(), config).map_err(|e| open(url, e))?;
             Ok(TrackerDriver::Dtrack(Box::new(rx)))
@@ -392,8 +419,14 @@ mod tests {
     #[test]
     fn the_system_files_addresses_are_the_default_urls_and_a_flag_overrides_them() {
         let h = system("hannover");
-        assert_eq!(robot_url(None, &h).unwrap(), "kuka-rsi://0.0.0.0:49152");
-        assert_eq!(tracker_url(None, &h).unwrap(), "dtrack://0.0.0.0:5000");
+        assert_eq!(
+            robot_url(None, &h).unwrap(),
+            "kuka-rsi://192.168.1.10:49152?peer=192.168.1.2"
+        );
+        assert_eq!(
+            tracker_url(None, &h).unwrap(),
+            "dtrack://192.168.2.10:5000?peer=192.168.2.2"
+        );
         let v = system("vanderbilt");
         assert_eq!(robot_url(None, &v).unwrap(), "melfa://192.168.0.20:10000");
         assert_eq!(
@@ -404,6 +437,28 @@ mod tests {
         assert_eq!(tracker_url(Some(flag), &v).unwrap(), flag);
         for url in [robot_url(None, &h), tracker_url(None, &v)] {
             DeviceUrl::parse(&url.unwrap()).expect("the factory's syntax");
+        }
+        let flag = "kuka-rsi://127.0.0.1:0";
+        assert_eq!(
+            robot_url(Some(flag), &h).unwrap(),
+            flag,
+            "the flag's own peer"
+        );
+    }
+
+    #[test]
+    fn a_listening_url_without_a_peer_is_warned_of_once_named() {
+        for url in ["kuka-rsi://127.0.0.1:0", "dtrack://127.0.0.1:5000"] {
+            let w = unpinned_warning(url).expect("a warning");
+            assert!(w.contains(url) && w.contains("?peer=IP"), "{w}");
+        }
+        for url in [
+            "kuka-rsi://127.0.0.1:0?peer=127.0.0.1",
+            "dtrack://127.0.0.1:5000?peer=127.0.0.1",
+            "melfa://127.0.0.1:10000",
+            "ndi-tcp://127.0.0.1:8765",
+        ] {
+            assert_eq!(unpinned_warning(url), None, "{url}");
         }
     }
 

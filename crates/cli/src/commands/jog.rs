@@ -212,6 +212,9 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         link_cycle_us,
         rsi_mode: correction.into(),
     };
+    if let Some(w) = connect::unpinned_warning(&a.robot) {
+        eprintln!("jog: warning: {w}");
+    }
     match connect::robot_driver(&a.robot, &spec)? {
         RobotDriver::Rsi(server) => {
             let cycle_us = link_cycle_us;

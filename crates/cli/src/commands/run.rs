@@ -231,6 +231,11 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let spindle = Spindle::new(seconds("spin-up-s", a.spin_up_s)?.as_micros() as i64);
     let robot_url = connect::robot_url(a.robot.as_deref(), &cfg)?;
     let tracker_url = connect::tracker_url(a.tracker.as_deref(), &cfg)?;
+    for url in [&robot_url, &tracker_url] {
+        if let Some(w) = connect::unpinned_warning(url) {
+            eprintln!("run: warning: {w}");
+        }
+    }
     let robot = connect::robot(&robot_url, &cfg).context("--robot")?;
     let tracker = connect::tracker(&tracker_url, &cfg).context("--tracker")?;
     let mut igtl = match a.igtl_port {

@@ -102,6 +102,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         numbered: Vec::new(),
         roms,
     };
+    if let Some(w) = connect::unpinned_warning(&args.tracker) {
+        eprintln!("track: warning: {w}");
+    }
     let mut tracker = connect::tracker_driver(&args.tracker, spec)?;
     let listen = format!("{}:{}", args.igtl_host, args.igtl_port);
     let mut server = IgtlServer::bind(&listen, ServerConfig::default())?;

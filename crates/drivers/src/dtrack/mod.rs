@@ -12,13 +12,22 @@
 //!   usec, or `ts`, seconds since midnight) onto ours through the smallest observed offset
 //!   (the fastest datagram), minus the latency (`ts2`'s latency field, or the configured one).
 //!   Without a timestamp it is `received_at` minus the configured latency.
+//!   One stamp far off that mapping does not move it ([`clock`]).
 //! - Silent for more than three frame periods: `Lost`. Bad datagrams (garbage, not ASCII,
 //!   oversize, truncated lines, NaN/inf, a matrix that is not a rotation) are typed errors,
-//!   counted and logged; the next good datagram is used.
+//!   counted and logged; the next good datagram is used. A bad datagram changes nothing.
+//! - One sender: `sender` (`dtrack://...?peer=IP`, the system file's `sender_ip`), else the
+//!   first sender of a good frame. Datagrams from any other address are counted (`foreign`)
+//!   and ignored: they cannot shift the clock, repeat a frame number or add bodies.
+//! - At most [`MAX_BODIES`] bodies are known; ids beyond them are counted and ignored, and at
+//!   most [`MAX_DATAGRAMS_PER_POLL`] datagrams are read per poll, so a flood costs a bounded
+//!   amount of work.
+
+pub mod clock;
 
 use std::collections::BTreeSet;
 use std::io;
-use std::net::{SocketAddr, UdpSocket};
+use std::net::{IpAddr, SocketAddr, UdpSocket};
 
 use otodrill_devices::{
     DeviceError, MarkerId, Sample, TimeUs, TrackedMarker, Tracker, TrackerFrame,
@@ -28,6 +37,12 @@ use otodrill_protocols::dtrack::{self, BodyState, DtrackError, Frame, MAX_DATAGR
 
 use crate::faults::{FaultKind, FaultLog};
 use crate::udp::recv_datagram;
+use clock::{ClockMap, Mapped};
+
+/// Bodies a receiver knows at most (DTrack systems track a few dozen).
+pub const MAX_BODIES: usize = 64;
+/// Datagrams read per poll at most; the rest wait for the next poll.
+pub const MAX_DATAGRAMS_PER_POLL: usize = 64;
 
 /// Receiver settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -39,6 +54,9 @@ pub struct DtrackConfig {
     pub latency_us: i64,
     /// Names for body ids, overriding `Body<id>`.
     pub names: Vec<(u32, String)>,
+    /// The tracker computer's address: datagrams from any other are ignored (any source port).
+    /// `None`: the first sender of a good frame is kept.
+    pub sender: Option<IpAddr>,
 }
 
 impl Default for DtrackConfig {
@@ -47,6 +65,7 @@ impl Default for DtrackConfig {
             rate_hz: 25.0,
             latency_us: 0,
             names: Vec::new(),
+            sender: None,
         }
     }
 }
@@ -76,7 +95,8 @@ pub struct DtrackTracker {
     last_new_at: Option<TimeUs>,
     first_poll: Option<TimeUs>,
     seen: BTreeSet<u32>,
-    offset_us: Option<i64>,
+    clock: ClockMap,
+    sender: Option<IpAddr>,
     lost: bool,
     synthetic: u64,
     frames: u64,
@@ -92,6 +112,7 @@ impl DtrackTracker {
         socket
             .set_nonblocking(true)
             .map_err(|e| DeviceError::Io(e.to_string()))?;
+        let sender = config.sender;
         Ok(Self {
             socket,
             config,
@@ -100,7 +121,8 @@ impl DtrackTracker {
             last_new_at: None,
             first_poll: None,
             seen: BTreeSet::new(),
-            offset_us: None,
+            clock: ClockMap::default(),
+            sender,
             lost: false,
             synthetic: 0,
             frames: 0,
@@ -136,6 +158,11 @@ impl DtrackTracker {
         self.datagrams
     }
 
+    /// The tracker's address frames are taken from, once known.
+    pub fn sender(&self) -> Option<IpAddr> {
+        self.sender
+    }
+
     fn name(&self, id: u32) -> MarkerId {
         self.config
             .names
@@ -164,31 +191,49 @@ impl DtrackTracker {
             .map(|t| ((t * 1e6).round() as i64).rem_euclid(DAY_US))
     }
 
-    fn measured_at(&mut self, f: &Frame, now: TimeUs) -> TimeUs {
+    /// When `f` was measured, and the clock mapping after it (committed with the frame).
+    fn measured_at(&self, f: &Frame, now: TimeUs) -> (TimeUs, ClockMap, bool) {
         let latency = f
             .ts2
             .map_or(self.config.latency_us, |t| i64::from(t.latency_us));
+        let by_arrival = TimeUs(now.0 - latency);
         let Some(d) = Self::device_time_us(f) else {
-            return TimeUs(now.0 - latency);
+            return (by_arrival, self.clock, false);
         };
-        let candidate = now.0 - d;
-        let offset = match self.offset_us {
-            // A faster datagram, or a jump (midnight, a restarted tracker): take it.
-            Some(o) if candidate >= o && candidate - o < 1_000_000 => o + 1, // follow drift
-            _ => candidate,
-        };
-        let offset = offset.min(candidate);
-        self.offset_us = Some(offset);
-        TimeUs(d + offset - latency)
+        match self.clock.next(now.0 - d) {
+            // Never later than its arrival, whatever the stamp says.
+            (map, Mapped::Offset(o)) => (TimeUs((d + o - latency).min(now.0)), map, false),
+            (map, Mapped::Outlier) => (by_arrival, map, true),
+        }
     }
 
-    fn build_frame(&mut self, f: &Frame, now: TimeUs) -> Result<TrackerFrame, (FaultKind, String)> {
-        let mut ids: BTreeSet<u32> = self.seen.clone();
+    /// The bodies of `f` to report: those known before, those below `6dcal` and those listed,
+    /// at most [`MAX_BODIES`]; the number of listed ones left out.
+    fn body_ids(&self, f: &Frame) -> (BTreeSet<u32>, usize) {
+        let mut ids = self.seen.clone();
         if let Some(n) = f.calibrated_bodies {
-            ids.extend(0..n.min(1024));
+            let room = MAX_BODIES.saturating_sub(ids.len());
+            let below = (0..n)
+                .filter(|id| !ids.contains(id))
+                .take(room)
+                .collect::<Vec<_>>();
+            ids.extend(below);
         }
-        ids.extend(f.bodies.iter().map(|b| b.id));
-        let measured_at = self.measured_at(f, now);
+        let mut left_out = 0;
+        for b in &f.bodies {
+            if ids.len() < MAX_BODIES || ids.contains(&b.id) {
+                ids.insert(b.id);
+            } else {
+                left_out += 1;
+            }
+        }
+        (ids, left_out)
+    }
+
+    /// The frame `f` as reported; the receiver's state changes only if it is good.
+    fn build_frame(&mut self, f: &Frame, now: TimeUs) -> Result<TrackerFrame, (FaultKind, String)> {
+        let (ids, left_out) = self.body_ids(f);
+        let (measured_at, clock, outlier) = self.measured_at(f, now);
         let mut markers = Vec::with_capacity(ids.len());
         for id in ids.iter().copied() {
             let listed = f.bodies.iter().find(|b| b.id == id);
@@ -210,7 +255,20 @@ impl DtrackTracker {
                 quality,
             });
         }
+        if left_out > 0 {
+            self.faults.record(
+                FaultKind::TooManyBodies,
+                format!("{left_out} bodies beyond the {MAX_BODIES} known ignored"),
+            );
+        }
+        if outlier {
+            self.faults.record(
+                FaultKind::ClockOutlier,
+                "a stamp far off the tracker's clock: frame timed by its arrival",
+            );
+        }
         self.seen = ids;
+        self.clock = clock;
         let frame_number = match f.frame_counter {
             Some(n) => u64::from(n),
             None => {
@@ -225,6 +283,32 @@ impl DtrackTracker {
             markers,
         })
     }
+
+    /// Whether a datagram from `from` may be read: the known sender's, or any while none is.
+    fn is_from_sender(&mut self, from: SocketAddr) -> bool {
+        if self.sender.is_none_or(|ip| ip == from.ip()) {
+            return true;
+        }
+        self.faults.record(
+            FaultKind::Foreign,
+            format!(
+                "datagrams from {from} ignored: frames come from the tracker at {}",
+                self.sender.map_or(String::new(), |s| s.to_string())
+            ),
+        );
+        false
+    }
+
+    /// Keeps `from` as the sender after its first good frame, when none was named.
+    fn keep_sender(&mut self, from: SocketAddr) {
+        if self.sender.is_none() {
+            self.sender = Some(from.ip());
+            self.faults.note(format!(
+                "frames are taken from {} only (the first sender; name it with ?peer=IP)",
+                from.ip()
+            ));
+        }
+    }
 }
 
 impl Tracker for DtrackTracker {
@@ -232,9 +316,9 @@ impl Tracker for DtrackTracker {
         self.first_poll.get_or_insert(now);
         let mut newest = None;
         let mut last_error = None;
-        loop {
-            let n = match recv_datagram(&self.socket, &mut self.buf) {
-                Ok(Some((n, _))) => n,
+        for _ in 0..MAX_DATAGRAMS_PER_POLL {
+            let (n, from) = match recv_datagram(&self.socket, &mut self.buf) {
+                Ok(Some(r)) => r,
                 Ok(None) => break,
                 Err(e) => {
                     self.faults.record(FaultKind::Io, e.to_string());
@@ -243,6 +327,9 @@ impl Tracker for DtrackTracker {
                 }
             };
             self.datagrams += 1;
+            if !self.is_from_sender(from) {
+                continue;
+            }
             if n > MAX_DATAGRAM {
                 let e = DtrackError::Oversize(n);
                 self.faults.record(FaultKind::Oversize, e.to_string());
@@ -266,6 +353,7 @@ impl Tracker for DtrackTracker {
             }
             match self.build_frame(&frame, now) {
                 Ok(t) => {
+                    self.keep_sender(from);
                     self.last_fr = frame.frame_counter;
                     newest = Some(t);
                 }

@@ -49,34 +49,56 @@ fn fatal(e: &IgtlError) -> bool {
     )
 }
 
-/// Reads what is available into the decoder. `Ok(false)`: the peer closed.
-fn read_into(stream: &mut TcpStream, decoder: &mut StreamDecoder) -> io::Result<bool> {
-    let mut chunk = [0u8; 16 * 1024];
-    loop {
-        match stream.read(&mut chunk) {
-            Ok(0) => return Ok(false),
-            Ok(n) => decoder.push(chunk.get(..n).unwrap_or(&[])),
-            Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(true),
-            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
-    }
+/// What a read of a client's socket found.
+struct ReadOutcome {
+    /// The peer is still connected.
+    open: bool,
+    /// Bytes read.
+    bytes: usize,
 }
 
-/// Writes as much of `pending` as the socket takes now.
-fn flush(stream: &mut TcpStream, pending: &mut Vec<u8>) -> io::Result<()> {
-    while !pending.is_empty() {
-        match stream.write(pending) {
-            Ok(0) => return Err(io::Error::new(io::ErrorKind::WriteZero, "peer closed")),
+/// Reads what is available into the decoder, at most `limit` bytes (the rest waits for the
+/// next poll, so one client's burst cannot hold up the others).
+fn read_into(
+    stream: &mut TcpStream,
+    decoder: &mut StreamDecoder,
+    limit: usize,
+) -> io::Result<ReadOutcome> {
+    let mut chunk = [0u8; 16 * 1024];
+    let mut bytes = 0;
+    while bytes < limit {
+        let room = chunk.len().min(limit - bytes);
+        match stream.read(chunk.get_mut(..room).unwrap_or(&mut [])) {
+            Ok(0) => return Ok(ReadOutcome { open: false, bytes }),
             Ok(n) => {
-                pending.drain(..n.min(pending.len()));
+                decoder.push(chunk.get(..n).unwrap_or(&[]));
+                bytes += n;
             }
-            Err(e) if e.kind() == io::ErrorKind::WouldBlock => return Ok(()),
+            Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
             Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
             Err(e) => return Err(e),
         }
     }
-    Ok(())
+    Ok(ReadOutcome { open: true, bytes })
+}
+
+/// Writes as much of `pending` as the socket takes now; the bytes written.
+fn flush(stream: &mut TcpStream, pending: &mut Vec<u8>) -> io::Result<usize> {
+    let mut written = 0;
+    while written < pending.len() {
+        match stream.write(pending.get(written..).unwrap_or(&[])) {
+            Ok(0) => return Err(io::Error::new(io::ErrorKind::WriteZero, "peer closed")),
+            Ok(n) => written += n,
+            Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            Err(e) => {
+                pending.drain(..written);
+                return Err(e);
+            }
+        }
+    }
+    pending.drain(..written);
+    Ok(written)
 }
 
 /// A STATUS message.
@@ -118,16 +140,27 @@ pub struct ServerConfig {
     pub decoder: DecoderConfig,
     /// Bytes queued for one client before it is dropped (1 MiB).
     pub max_pending_bytes: usize,
-    /// Clients served at once (16); more are refused.
+    /// Clients served at once (16). A client beyond them takes the place of the one that has
+    /// been idle longest, so a new one always gets in.
     pub max_clients: usize,
+    /// Bytes read from one client per poll (64 KiB); the rest waits for the next poll.
+    pub max_read_per_poll: usize,
+    /// How long a client may leave queued bytes unread before it is closed (2 s).
+    pub max_stall: Duration,
 }
 
 impl Default for ServerConfig {
     fn default() -> Self {
         Self {
-            decoder: DecoderConfig::default(),
+            // Clients send queries and short commands; a body over 1 MiB is skipped unread.
+            decoder: DecoderConfig {
+                max_body_size: 1 << 20,
+                ..DecoderConfig::default()
+            },
             max_pending_bytes: 1 << 20,
             max_clients: 16,
+            max_read_per_poll: 64 << 10,
+            max_stall: Duration::from_secs(2),
         }
     }
 }
@@ -138,6 +171,10 @@ struct Peer {
     decoder: StreamDecoder,
     pending: Vec<u8>,
     streaming: bool,
+    /// When bytes last went either way.
+    last_active: Instant,
+    /// Since when queued bytes wait without the client reading any.
+    stalled_since: Option<Instant>,
 }
 
 /// What a server poll saw.
@@ -202,27 +239,10 @@ impl IgtlServer {
     /// Accepts clients, reads and answers their messages, sends what is queued.
     pub fn poll(&mut self) -> Vec<ServerEvent> {
         let mut events = Vec::new();
-        loop {
+        // Bounded, like the reads: a flood of connections waits in the listen queue.
+        for _ in 0..self.config.max_clients.max(1) {
             match self.listener.accept() {
-                Ok((stream, addr)) => {
-                    if self.peers.len() >= self.config.max_clients {
-                        self.faults
-                            .record(FaultKind::Io, format!("{addr}: too many clients"));
-                        continue;
-                    }
-                    if stream.set_nonblocking(true).is_err() {
-                        continue;
-                    }
-                    let _ = stream.set_nodelay(true);
-                    self.peers.push(Peer {
-                        stream,
-                        addr,
-                        decoder: StreamDecoder::new(self.config.decoder),
-                        pending: Vec::new(),
-                        streaming: true,
-                    });
-                    events.push(ServerEvent::Connected(addr));
-                }
+                Ok((stream, addr)) => self.admit(stream, addr, &mut events),
                 Err(e) if e.kind() == io::ErrorKind::WouldBlock => break,
                 Err(e) => {
                     self.faults.record(FaultKind::Io, e.to_string());
@@ -243,12 +263,83 @@ impl IgtlServer {
         events
     }
 
-    fn serve(&mut self, i: usize, events: &mut Vec<ServerEvent>) -> bool {
+    /// Serves a new client; when full, the client idle longest makes room for it.
+    fn admit(&mut self, stream: TcpStream, addr: SocketAddr, events: &mut Vec<ServerEvent>) {
+        if stream.set_nonblocking(true).is_err() {
+            return;
+        }
+        if self.peers.len() >= self.config.max_clients {
+            let idlest = (0..self.peers.len()).min_by_key(|&i| self.peers[i].last_active);
+            let Some(old) = idlest.map(|i| self.peers.swap_remove(i)) else {
+                return; // max_clients is 0
+            };
+            self.faults.record(
+                FaultKind::Io,
+                format!("{}: closed, idle longest, for {addr}", old.addr),
+            );
+            let _ = old.stream.shutdown(std::net::Shutdown::Both);
+            events.push(ServerEvent::Disconnected(old.addr));
+        }
+        let _ = stream.set_nodelay(true);
+        self.peers.push(Peer {
+            stream,
+            addr,
+            decoder: StreamDecoder::new(self.config.decoder),
+            pending: Vec::new(),
+            streaming: true,
+            last_active: Instant::now(),
+            stalled_since: None,
+        });
+        events.push(ServerEvent::Connected(addr));
+    }
+
+    /// Writes what is queued for client `i`; whether it stays (it fails, or it has left bytes
+    /// unread for longer than `max_stall`: closed).
+    fn send_pending(&mut self, i: usize, now: Instant) -> bool {
+        let max_stall = self.config.max_stall;
         let Some(p) = self.peers.get_mut(i) else {
             return false;
         };
-        let open = match read_into(&mut p.stream, &mut p.decoder) {
-            Ok(open) => open,
+        match flush(&mut p.stream, &mut p.pending) {
+            Ok(n) => {
+                if n > 0 {
+                    p.last_active = now;
+                }
+                p.stalled_since = match (p.pending.is_empty(), n) {
+                    (true, _) => None,
+                    (false, 0) => Some(p.stalled_since.unwrap_or(now)),
+                    (false, _) => Some(now),
+                };
+                if p.stalled_since
+                    .is_some_and(|t| now.duration_since(t) > max_stall)
+                {
+                    let m = format!("{}: reads nothing for {max_stall:?}, closed", p.addr);
+                    self.faults.record(FaultKind::Io, m);
+                    return false;
+                }
+                true
+            }
+            Err(e) => {
+                let m = format!("{}: {e}", p.addr);
+                self.faults.record(FaultKind::Io, m);
+                false
+            }
+        }
+    }
+
+    fn serve(&mut self, i: usize, events: &mut Vec<ServerEvent>) -> bool {
+        let limit = self.config.max_read_per_poll;
+        let now = Instant::now();
+        let Some(p) = self.peers.get_mut(i) else {
+            return false;
+        };
+        let open = match read_into(&mut p.stream, &mut p.decoder, limit) {
+            Ok(r) => {
+                if r.bytes > 0 {
+                    p.last_active = now;
+                }
+                r.open
+            }
             Err(e) => {
                 self.faults
                     .record(FaultKind::Io, format!("{}: {e}", p.addr));
@@ -279,14 +370,7 @@ impl IgtlServer {
                 events.push(ServerEvent::Received(addr, m));
             }
         }
-        let Some(p) = self.peers.get_mut(i) else {
-            return false;
-        };
-        if let Err(e) = flush(&mut p.stream, &mut p.pending) {
-            self.faults.record(FaultKind::Io, format!("{addr}: {e}"));
-            close = true;
-        }
-        !close
+        !close && self.send_pending(i, now)
     }
 
     /// The server's own answer to a query, or `None` for other messages.
@@ -397,8 +481,11 @@ impl IgtlServer {
                 self.queue_bytes(i, &bytes);
             }
         }
+        let now = Instant::now();
         for p in self.peers.iter_mut() {
-            let _ = flush(&mut p.stream, &mut p.pending);
+            if flush(&mut p.stream, &mut p.pending).is_ok_and(|n| n > 0) {
+                p.last_active = now;
+            }
         }
         Ok(())
     }
@@ -410,6 +497,9 @@ impl IgtlServer {
             .remove(&(type_name.to_string(), device.to_string()));
     }
 }
+
+/// Bytes a client reads per poll at most.
+const CLIENT_READ_PER_POLL: usize = 4 << 20;
 
 /// An OpenIGTLink client: connects, receives, sends; reconnects after the server closes.
 pub struct IgtlClient {
@@ -502,7 +592,7 @@ impl IgtlClient {
         let Some(s) = self.stream.as_mut() else {
             return Err(DeviceError::NotConnected);
         };
-        let open = read_into(s, &mut self.decoder);
+        let open = read_into(s, &mut self.decoder, CLIENT_READ_PER_POLL).map(|r| r.open);
         let flushed = flush(s, &mut self.pending);
         let mut close = None;
         while let Some(r) = self.decoder.next_message() {
@@ -522,7 +612,7 @@ impl IgtlClient {
             }
         }
         match (open, flushed) {
-            (Ok(true), Ok(())) => {}
+            (Ok(true), Ok(_)) => {}
             (Ok(false), _) => close = Some("server closed the connection".into()),
             (Err(e), _) | (_, Err(e)) => close = Some(e.to_string()),
         }

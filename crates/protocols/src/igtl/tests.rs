@@ -408,3 +408,35 @@ proptest! {
         let _ = decode(&bytes, &DecoderConfig::default());
     }
 }
+
+#[test]
+fn a_burst_of_small_messages_decodes_in_linear_time() {
+    let mut s_body = hex("0003 0016");
+    s_body.extend_from_slice(b"Welcome to OpenIGTLink");
+    let one = golden("STRING", &s_body, 0xcef1_b42a_7011_04d4, 1);
+    let n = (8 << 20) / one.len();
+    let burst = one.repeat(n);
+    let mut dec = StreamDecoder::new(DecoderConfig::default());
+    let started = std::time::Instant::now();
+    let mut decoded = 0;
+    for chunk in burst.chunks(1 << 20) {
+        dec.push(chunk);
+        while let Some(m) = dec.next_message() {
+            assert!(matches!(
+                m,
+                Ok(Message {
+                    body: Body::String(_),
+                    ..
+                })
+            ));
+            decoded += 1;
+        }
+    }
+    // Removing each message from the front of the buffer took minutes for these 8 MB.
+    assert_eq!((decoded, dec.buffered()), (n, 0));
+    assert!(
+        started.elapsed().as_secs_f64() < 5.0,
+        "{:?}",
+        started.elapsed()
+    );
+}
