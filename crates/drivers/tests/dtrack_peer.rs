@@ -92,7 +92,7 @@ fn a_named_sender_is_the_only_one_even_when_another_is_heard_first() {
 fn one_stamp_far_ahead_from_the_tracker_itself_moves_no_later_frame() {
     let (mut rx, to) = bind(DtrackConfig::default());
     let tracker = sender("127.0.0.1");
-    let mut at = |fr: u32, stamp: i64, now: i64, rx: &mut DtrackTracker| {
+    let at = |fr: u32, stamp: i64, now: i64, rx: &mut DtrackTracker| {
         tracker
             .send_to(frame(fr, stamp, 0.0).as_bytes(), to)
             .unwrap();
