@@ -193,9 +193,11 @@ fn sim_world_hosts_the_robot_and_tracker_on_one_world() {
     let _ = world.kill();
 }
 
-/// `track --record DIR` keeps every valid pose of each tool as the pose list `calibrate` reads.
+/// `track --record DIR` keeps every valid pose of each tool as the pose list `calibrate` reads,
+/// written as it comes: stopped with Ctrl-C (its only stop without `--duration-s`) the files are
+/// whole and the summary printed.
 #[test]
-fn track_records_each_tool_as_a_pose_list() {
+fn track_records_each_tool_as_a_pose_list_and_ctrl_c_finishes_it() {
     let udp = free_udp_port();
     let dir = tempfile::tempdir().unwrap();
     let rec = dir.path().join("rec");
@@ -207,8 +209,6 @@ fn track_records_each_tool_as_a_pose_list() {
         "0",
         "--system",
         "hannover",
-        "--duration-s",
-        "3",
         "--table-interval-s",
         "0",
         "--record",
@@ -224,20 +224,27 @@ fn track_records_each_tool_as_a_pose_list() {
         "--target",
         &format!("127.0.0.1:{udp}"),
         "--duration-s",
-        "4",
+        "6",
     ]);
     ready_line(&mut sim);
+    std::thread::sleep(Duration::from_secs(3));
+    let kill = std::process::Command::new("kill")
+        .args(["-INT", &track.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
     let out = track.wait_with_output().unwrap();
     let _ = sim.kill();
-    assert!(out.status.success());
-    let summary: Value = serde_json::from_slice(&out.stdout)
-        .ok()
-        .or_else(|| {
-            let text = String::from_utf8_lossy(&out.stdout);
-            text.lines()
-                .last()
-                .and_then(|l| serde_json::from_str(l).ok())
-        })
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let summary: Value = text
+        .lines()
+        .last()
+        .and_then(|l| serde_json::from_str(l).ok())
         .expect("a JSON summary");
     let counts = summary["recorded_poses"]
         .as_object()
@@ -248,4 +255,25 @@ fn track_records_each_tool_as_a_pose_list() {
     // 25 Hz for about two seconds, timed, in time order.
     assert!(poses.len() > 30, "{} poses", poses.len());
     assert!(poses.windows(2).all(|w| w[0].t_s < w[1].t_s));
+}
+
+#[test]
+fn track_refuses_an_unwritable_record_folder_before_it_starts() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, b"").unwrap();
+    let rec = file.join("rec");
+    let out = otodrill(&[
+        "track",
+        "--tracker",
+        &format!("dtrack://127.0.0.1:{}", free_udp_port()),
+        "--igtl-port",
+        "0",
+        "--record",
+        rec.to_str().unwrap(),
+    ]);
+    assert!(!out.status.success());
+    assert!(out.stdout.is_empty(), "refused before the ready line");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(rec.to_str().unwrap()), "{err}");
 }

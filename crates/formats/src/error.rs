@@ -90,10 +90,48 @@ fn strip_position(mut s: String) -> String {
     s
 }
 
-pub(crate) fn read_text(path: &Path) -> Result<String, FormatError> {
-    std::fs::read_to_string(path).map_err(|cause| FormatError::Read {
+/// The largest text file read (256 MiB: an hour of poses at 60 Hz is about 25 MB).
+pub const MAX_TEXT_BYTES: u64 = 256 << 20;
+
+/// The bytes of `path`, refused before any is read when it is not a regular file (a device
+/// such as `/dev/zero`, a pipe) or holds more than `limit` bytes.
+pub fn read_bounded(path: &Path, limit: u64) -> Result<Vec<u8>, FormatError> {
+    use std::io::Read;
+    let read_err = |cause| FormatError::Read {
         path: path.to_path_buf(),
         cause,
+    };
+    let refuse = |message: String| invalid(path, "file", message);
+    let file = std::fs::File::open(path).map_err(read_err)?;
+    let meta = file.metadata().map_err(read_err)?;
+    if !meta.is_file() {
+        return Err(refuse("not a regular file".into()));
+    }
+    if meta.len() > limit {
+        return Err(refuse(format!(
+            "{} bytes, more than the {limit} read at most",
+            meta.len()
+        )));
+    }
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    // The file may grow while it is read: never more than the limit.
+    file.take(limit.saturating_add(1))
+        .read_to_end(&mut bytes)
+        .map_err(read_err)?;
+    if bytes.len() as u64 > limit {
+        return Err(refuse(format!("grew past the {limit} bytes read at most")));
+    }
+    Ok(bytes)
+}
+
+pub(crate) fn read_text(path: &Path) -> Result<String, FormatError> {
+    let bytes = read_bounded(path, MAX_TEXT_BYTES)?;
+    String::from_utf8(bytes).map_err(|e| {
+        invalid(
+            path,
+            format!("byte {}", e.utf8_error().valid_up_to()),
+            "not UTF-8 text",
+        )
     })
 }
 

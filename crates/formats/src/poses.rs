@@ -319,34 +319,107 @@ pub fn parse_poses_csv(text: &str, origin: &Path) -> Result<Vec<TimedPose>, Form
 /// none must have one). Numbers are written so that they read back exactly.
 pub fn poses_to_csv(poses: &[TimedPose], layout: CsvLayout) -> Result<String, FormatError> {
     let timed = timestamps_all_or_none(poses)?;
-    let mut out = String::new();
-    if timed {
-        out.push_str("t_s,");
-    }
-    out.push_str(match layout {
-        CsvLayout::Matrix16 => MATRIX_HEADER,
-        CsvLayout::Pose7 => POSE7_HEADER,
-    });
-    out.push('\n');
+    let mut out = csv_header(timed, layout);
     for (i, p) in poses.iter().enumerate() {
-        let values: Vec<f64> = match layout {
-            CsvLayout::Matrix16 => rows_of(&p.pose, i)?.iter().flatten().copied().collect(),
-            CsvLayout::Pose7 => to_pose7(&p.pose).to_vec(),
-        };
-        if values.iter().any(|v| !v.is_finite()) {
-            return Err(unwritable(format!("pose {i}"), "non-finite number"));
-        }
-        let mut fields: Vec<String> = p
-            .t_s
-            .filter(|_| timed)
-            .map(|t| format!("{t:?}"))
-            .into_iter()
-            .collect();
-        fields.extend(values.iter().map(|v| format!("{v:?}")));
-        out.push_str(&fields.join(","));
-        out.push('\n');
+        out.push_str(&csv_line(p, i, timed, layout)?);
     }
     Ok(out)
+}
+
+/// The header line of a pose list CSV, with `t_s` first when `timed`.
+fn csv_header(timed: bool, layout: CsvLayout) -> String {
+    let columns = match layout {
+        CsvLayout::Matrix16 => MATRIX_HEADER,
+        CsvLayout::Pose7 => POSE7_HEADER,
+    };
+    format!("{}{columns}\n", if timed { "t_s," } else { "" })
+}
+
+/// Pose `i` as a CSV line; refused if a number is not finite.
+fn csv_line(
+    p: &TimedPose,
+    i: usize,
+    timed: bool,
+    layout: CsvLayout,
+) -> Result<String, FormatError> {
+    let values: Vec<f64> = match layout {
+        CsvLayout::Matrix16 => rows_of(&p.pose, i)?.iter().flatten().copied().collect(),
+        CsvLayout::Pose7 => to_pose7(&p.pose).to_vec(),
+    };
+    if values.iter().any(|v| !v.is_finite()) || p.t_s.is_some_and(|t| !t.is_finite()) {
+        return Err(unwritable(format!("pose {i}"), "non-finite number"));
+    }
+    let mut fields: Vec<String> = p
+        .t_s
+        .filter(|_| timed)
+        .map(|t| format!("{t:?}"))
+        .into_iter()
+        .collect();
+    fields.extend(values.iter().map(|v| format!("{v:?}")));
+    Ok(fields.join(",") + "\n")
+}
+
+/// A timed pose list written as it is recorded: the CSV header when created, then a line per
+/// pose, readable by [`read_poses`] at every flush (what was recorded survives an interrupt).
+pub struct PoseCsvWriter {
+    out: std::io::BufWriter<std::fs::File>,
+    path: std::path::PathBuf,
+    layout: CsvLayout,
+    count: usize,
+}
+
+impl PoseCsvWriter {
+    /// Creates (or truncates) `path` and writes the header of a timed list.
+    pub fn create(path: &Path, layout: CsvLayout) -> Result<Self, FormatError> {
+        let file = std::fs::File::create(path).map_err(|cause| FormatError::Write {
+            path: path.to_path_buf(),
+            cause,
+        })?;
+        let mut w = Self {
+            out: std::io::BufWriter::new(file),
+            path: path.to_path_buf(),
+            layout,
+            count: 0,
+        };
+        w.write(&csv_header(true, layout))?;
+        Ok(w)
+    }
+
+    /// Appends one pose; it must carry its time.
+    pub fn push(&mut self, pose: &TimedPose) -> Result<(), FormatError> {
+        if pose.t_s.is_none() {
+            return Err(unwritable(format!("pose {}", self.count), "no time"));
+        }
+        let line = csv_line(pose, self.count, true, self.layout)?;
+        self.write(&line)?;
+        self.count += 1;
+        Ok(())
+    }
+
+    /// Hands what is buffered to the operating system.
+    pub fn flush(&mut self) -> Result<(), FormatError> {
+        use std::io::Write;
+        self.out.flush().map_err(|cause| self.write_error(cause))
+    }
+
+    /// Poses written so far.
+    pub fn count(&self) -> usize {
+        self.count
+    }
+
+    fn write(&mut self, text: &str) -> Result<(), FormatError> {
+        use std::io::Write;
+        self.out
+            .write_all(text.as_bytes())
+            .map_err(|cause| self.write_error(cause))
+    }
+
+    fn write_error(&self, cause: std::io::Error) -> FormatError {
+        FormatError::Write {
+            path: self.path.clone(),
+            cause,
+        }
+    }
 }
 
 /// Writes `poses`: `.csv` as CSV in the given layout, anything else as JSON.

@@ -405,8 +405,8 @@ impl SystemConfig {
     pub fn tool_definition(&self, path: &str) -> Result<Vec<u8>, FormatError> {
         match &self.dir {
             Some(d) => {
-                let p = d.join(path);
-                std::fs::read(&p).map_err(|cause| FormatError::Read { path: p, cause })
+                // NDI tool definitions are at most 64 KiB (the driver refuses larger ones).
+                crate::error::read_bounded(&d.join(path), 1 << 16)
             }
             None => embedded_tool_definition(path)
                 .map(<[u8]>::to_vec)

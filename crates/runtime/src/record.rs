@@ -84,7 +84,13 @@ pub enum RecordError {
     /// The recording's writer thread stopped (its error comes with [`RecorderThread::finish`]).
     #[error("the recording's writer has stopped")]
     WriterStopped,
+    /// A file that cannot be read whole: not a regular file, or larger than replay reads.
+    #[error(transparent)]
+    File(#[from] otodrill_formats::FormatError),
 }
+
+/// The largest recording `replay` reads (4 GiB: hours of cycles at 250 Hz).
+pub const MAX_RECORDING_BYTES: u64 = 4 << 30;
 
 /// Where the control cycle hands each cycle to be recorded: a [`Recorder`] writes it at once
 /// (virtual time), a [`RecorderThread`] queues it for its own thread (real time).
@@ -498,10 +504,7 @@ fn recording(path: &Path, file: &McapFile) -> Result<Recording, RecordError> {
 /// Rebuilds the loop recorded at `path` (with `overrides`), runs it on the recorded inputs and
 /// compares its commands with the recorded ones.
 pub fn replay(path: &Path, overrides: &GainOverrides) -> Result<ReplayReport, RecordError> {
-    let bytes = std::fs::read(path).map_err(|cause| RecordError::Read {
-        path: path.into(),
-        cause,
-    })?;
+    let bytes = otodrill_formats::error::read_bounded(path, MAX_RECORDING_BYTES)?;
     let file = mcap::read(&bytes).map_err(|cause| RecordError::Mcap {
         path: path.into(),
         cause,

@@ -18,6 +18,8 @@
 
 use std::collections::BTreeMap;
 use std::io::Write;
+
+use anyhow::Context;
 use std::path::PathBuf;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -65,7 +67,8 @@ pub struct Args {
     #[arg(long, default_value_t = 0.5)]
     table_interval_s: f64,
     /// Also record every valid pose into DIR, one `<Tool>.csv` per tool (`t_s, x, y, z, q0, qx,
-    /// qy, qz`, time since the start), written at the end: the pose lists `calibrate` reads.
+    /// qy, qz`, time since the start), written as it comes and complete after Ctrl-C: the pose
+    /// lists `calibrate` reads.
     #[arg(long)]
     record: Option<PathBuf>,
 }
@@ -105,6 +108,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(w) = connect::unpinned_warning(&args.tracker) {
         eprintln!("track: warning: {w}");
     }
+    let mut recording = args.record.as_deref().map(Recording::create).transpose()?;
+    // Ctrl-C or SIGTERM ends tracking as the duration would: the files are finished, the
+    // summary printed.
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, stop.clone()).context("installing the signal handlers")?;
+    }
     let mut tracker = connect::tracker_driver(&args.tracker, spec)?;
     let listen = format!("{}:{}", args.igtl_host, args.igtl_port);
     let mut server = IgtlServer::bind(&listen, ServerConfig::default())?;
@@ -131,8 +141,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut lost = false;
     let mut last_table = Instant::now();
     let mut last_error: Option<String> = None;
-    let mut recording = Recording::default();
-    while until.is_none_or(|d| start.elapsed() < d) {
+    let stopped = || stop.load(std::sync::atomic::Ordering::Relaxed);
+    while until.is_none_or(|d| start.elapsed() < d) && !stopped() {
         let now = TimeUs(start.elapsed().as_micros() as i64);
         let stamp = |t: TimeUs| Timestamp::from_secs_f64(unix_start + t.as_secs_f64());
         for e in server.poll() {
@@ -162,7 +172,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     let status = m.pose.status();
                     let ts = stamp(m.pose.measured_at());
                     if let Some(pose) = m.pose.value() {
-                        recording.add(&tool, m.pose.measured_at(), pose.isometry());
+                        if let Some(r) = recording.as_mut() {
+                            r.add(&tool, m.pose.measured_at(), pose.isometry())?;
+                        }
                         let msg = Message::new(
                             &device,
                             ts,
@@ -210,6 +222,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 last_error = Some(e.to_string());
             }
         }
+        if let Some(r) = recording.as_mut() {
+            r.flush()?;
+        }
         for line in tracker.faults_mut().drain_recent() {
             eprintln!("tracker fault: {line}");
         }
@@ -248,10 +263,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let _ = t.stop();
     }
     let faults: BTreeMap<&str, u64> = tracker.faults_mut().counts().into_iter().collect();
-    let recorded = match &args.record {
-        Some(dir) => Some(recording.write(dir)?),
-        None => None,
-    };
+    let recorded = recording.map(Recording::finish).transpose()?;
     let tools: Vec<_> = rows
         .iter()
         .map(|(id, r)| {

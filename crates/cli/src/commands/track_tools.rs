@@ -10,29 +10,63 @@ use otodrill_devices::{Status, TimeUs};
 use otodrill_drivers::igtl::plus_name;
 use otodrill_drivers::ndi::RomTool;
 use otodrill_drivers::url::DeviceUrl;
-use otodrill_formats::poses::{CsvLayout, TimedPose, write_poses};
+use otodrill_formats::poses::{CsvLayout, PoseCsvWriter, TimedPose};
 
-/// `--record`: the valid poses of each tool, by the tool's tracker name.
-#[derive(Default)]
-pub(super) struct Recording(BTreeMap<String, Vec<TimedPose>>);
+/// `--record`: the valid poses of each tool, by the tool's name, each in its own CSV file
+/// written as the poses come (flushed after every frame), so an interrupt loses nothing.
+pub(super) struct Recording {
+    dir: PathBuf,
+    files: BTreeMap<String, PoseCsvWriter>,
+}
 
 impl Recording {
-    pub(super) fn add(&mut self, tool: &str, at: TimeUs, pose: &nalgebra::Isometry3<f64>) {
-        self.0
-            .entry(tool.to_string())
-            .or_default()
-            .push(TimedPose::new(Some(at.as_secs_f64()), *pose));
+    /// Creates `dir` and checks that files can be made in it: an unwritable folder is an error
+    /// before tracking starts, not at the end.
+    pub(super) fn create(dir: &Path) -> anyhow::Result<Self> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        let probe = dir.join(".otodrill-write-test");
+        std::fs::write(&probe, b"")
+            .with_context(|| format!("{} is not writable", dir.display()))?;
+        let _ = std::fs::remove_file(&probe);
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            files: BTreeMap::new(),
+        })
     }
 
-    /// Writes one CSV per tool into `dir`; the number of poses of each.
-    pub(super) fn write(&self, dir: &Path) -> anyhow::Result<BTreeMap<String, usize>> {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        let mut counts = BTreeMap::new();
-        for (tool, poses) in &self.0 {
-            write_poses(&dir.join(format!("{tool}.csv")), poses, CsvLayout::Pose7)?;
-            counts.insert(tool.clone(), poses.len());
+    pub(super) fn add(
+        &mut self,
+        tool: &str,
+        at: TimeUs,
+        pose: &nalgebra::Isometry3<f64>,
+    ) -> anyhow::Result<()> {
+        let pose = TimedPose::new(Some(at.as_secs_f64()), *pose);
+        if let Some(w) = self.files.get_mut(tool) {
+            return Ok(w.push(&pose)?);
         }
-        Ok(counts)
+        let path = self.dir.join(format!("{tool}.csv"));
+        let mut w = PoseCsvWriter::create(&path, CsvLayout::Pose7)?;
+        w.push(&pose)?;
+        self.files.insert(tool.to_string(), w);
+        Ok(())
+    }
+
+    /// Hands every file's new lines to the operating system.
+    pub(super) fn flush(&mut self) -> anyhow::Result<()> {
+        for w in self.files.values_mut() {
+            w.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Flushes the files; the number of poses of each.
+    pub(super) fn finish(mut self) -> anyhow::Result<BTreeMap<String, usize>> {
+        self.flush()?;
+        Ok(self
+            .files
+            .iter()
+            .map(|(k, w)| (k.clone(), w.count()))
+            .collect())
     }
 }
 
