@@ -1,6 +1,8 @@
-//! Whole-file reads and writes, gzip-compressed or not.
+//! File reads and writes, gzip-compressed or not, and the bounds every read keeps: a reader
+//! never takes more memory than the header's voxels need, whatever the file claims or holds.
 
-use std::io::{Read, Write};
+use std::fs::File;
+use std::io::{BufReader, Read, Write};
 use std::path::Path;
 
 use flate2::Compression;
@@ -12,22 +14,89 @@ use crate::error::{ImagingError, format_err, read_err, write_err};
 /// The two bytes that start every gzip stream.
 pub const GZIP_MAGIC: [u8; 2] = [0x1f, 0x8b];
 
-/// The bytes of `path`, gunzipped when the file starts with the gzip magic.
-pub fn read_file(path: &Path) -> Result<Vec<u8>, ImagingError> {
-    let raw = std::fs::read(path).map_err(|e| read_err(path, e))?;
-    if raw.starts_with(&GZIP_MAGIC) {
-        gunzip(&raw, path)
-    } else {
-        Ok(raw)
-    }
+/// Voxels a volume may have: 2^29 (2 GiB as `f32`; a 512 x 512 x 2048 CT).
+pub const MAX_VOXELS: usize = 1 << 29;
+
+/// The number of voxels of `dims`, refused beyond [`MAX_VOXELS`].
+pub fn voxel_count(dims: [usize; 3], path: &Path) -> Result<usize, ImagingError> {
+    dims.iter()
+        .try_fold(1usize, |n, &d| n.checked_mul(d))
+        .filter(|&n| n <= MAX_VOXELS)
+        .ok_or_else(|| {
+            format_err(
+                path,
+                format!("dims {dims:?}: more than the {MAX_VOXELS} voxels read at most"),
+            )
+        })
 }
 
-/// Decompresses a gzip stream (all members); `path` names it in errors.
-pub fn gunzip(data: &[u8], path: &Path) -> Result<Vec<u8>, ImagingError> {
-    let mut out = Vec::with_capacity(data.len().saturating_mul(4));
+/// `path` opened for reading, with its length; a device (`/dev/zero`), a pipe or a folder is
+/// refused before anything is read.
+pub fn open_file(path: &Path) -> Result<(File, u64), ImagingError> {
+    let file = File::open(path).map_err(|e| read_err(path, e))?;
+    let meta = file.metadata().map_err(|e| read_err(path, e))?;
+    if !meta.is_file() {
+        return Err(format_err(path, "not a regular file"));
+    }
+    Ok((file, meta.len()))
+}
+
+/// `path` as a stream of its bytes, gunzipped when it starts with the gzip magic; whether it
+/// was compressed.
+pub fn open_maybe_gz(path: &Path) -> Result<(Box<dyn Read>, bool), ImagingError> {
+    let (file, _) = open_file(path)?;
+    let mut r = BufReader::new(file);
+    let mut magic = [0u8; 2];
+    let head = std::io::BufRead::fill_buf(&mut r).map_err(|e| read_err(path, e))?;
+    let compressed = head.len() >= 2 && {
+        magic.copy_from_slice(&head[..2]);
+        magic == GZIP_MAGIC
+    };
+    Ok(if compressed {
+        (Box::new(MultiGzDecoder::new(r)), true)
+    } else {
+        (Box::new(r), false)
+    })
+}
+
+/// The first `n` bytes of `r` (fewer if it ends), the rest left unread.
+pub fn read_prefix(r: impl Read, n: usize, path: &Path) -> Result<Vec<u8>, ImagingError> {
+    let mut out = Vec::new();
+    r.take(n as u64)
+        .read_to_end(&mut out)
+        .map_err(|e| format_err(path, format!("reading the file: {e}")))?;
+    Ok(out)
+}
+
+/// Up to `limit` bytes of `r`, and whether more followed (what a header did not account for).
+pub fn read_at_most(
+    r: impl Read,
+    limit: usize,
+    path: &Path,
+) -> Result<(Vec<u8>, bool), ImagingError> {
+    let mut out = Vec::new();
+    r.take(limit as u64 + 1)
+        .read_to_end(&mut out)
+        .map_err(|e| format_err(path, format!("reading the data: {e}")))?;
+    let more = out.len() > limit;
+    out.truncate(limit);
+    Ok((out, more))
+}
+
+/// Decompresses a gzip stream (all members) of at most `limit` bytes: one that expands past
+/// it is refused before the memory is taken. `path` names it in errors.
+pub fn gunzip(data: &[u8], limit: usize, path: &Path) -> Result<Vec<u8>, ImagingError> {
+    let mut out = Vec::new();
     MultiGzDecoder::new(data)
+        .take(limit as u64 + 1)
         .read_to_end(&mut out)
         .map_err(|e| format_err(path, format!("bad gzip data: {e}")))?;
+    if out.len() > limit {
+        return Err(format_err(
+            path,
+            format!("gzip data expands past the {limit} bytes its header's voxels take"),
+        ));
+    }
     Ok(out)
 }
 

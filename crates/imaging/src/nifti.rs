@@ -51,24 +51,47 @@ pub struct Header {
 }
 
 /// Reads a NIfTI-1 file (gzip-compressed or not, told by its first bytes).
+/// Only the bytes the header accounts for are read: a file or gzip stream that holds more is
+/// refused (compressed) or read no further (uncompressed), before the memory is taken.
 pub fn read_nifti(path: &Path) -> Result<Volume, ImagingError> {
-    parse_nifti(&gz::read_file(path)?, path)
+    let (mut r, compressed) = gz::open_maybe_gz(path)?;
+    let mut bytes = gz::read_prefix(&mut r, HEADER_SIZE, path)?;
+    let h = parse_header(&bytes, path)?;
+    let n = gz::voxel_count(volume_dims(&h, path)?, path)?;
+    let size = data_type(h.datatype, path)?.size();
+    let offset = data_offset(&h, path)?;
+    let need = offset + n * size;
+    let (rest, more) = gz::read_at_most(&mut r, need - HEADER_SIZE, path)?;
+    if compressed && more {
+        return Err(format_err(
+            path,
+            format!("gzip data expands past the {need} bytes its header accounts for"),
+        ));
+    }
+    bytes.extend(rest);
+    parse_nifti(&bytes, path)
+}
+
+/// Where the voxels start: `vox_offset`, at least the header's end and at most 1 MiB on.
+fn data_offset(h: &Header, path: &Path) -> Result<usize, ImagingError> {
+    let offset = h.vox_offset;
+    if !(offset.is_finite() && offset >= HEADER_SIZE as f32 && offset <= (1 << 20) as f32) {
+        return Err(format_err(
+            path,
+            format!("vox_offset {offset} is not between the header's end and 1 MiB"),
+        ));
+    }
+    Ok(offset as usize)
 }
 
 /// Parses NIfTI-1 bytes (already gunzipped); `path` names them in errors.
 pub fn parse_nifti(bytes: &[u8], path: &Path) -> Result<Volume, ImagingError> {
     let h = parse_header(bytes, path)?;
     let dims = volume_dims(&h, path)?;
+    let n = gz::voxel_count(dims, path)?;
     let dtype = data_type(h.datatype, path)?;
-    let offset = h.vox_offset;
-    if !(offset.is_finite() && offset >= HEADER_SIZE as f32) {
-        return Err(format_err(
-            path,
-            format!("vox_offset {offset} is before the data"),
-        ));
-    }
-    let n = dims[0] * dims[1] * dims[2];
-    let data = bytes.get(offset as usize..).unwrap_or(&[]);
+    let offset = data_offset(&h, path)?;
+    let data = bytes.get(offset..).unwrap_or(&[]);
     let mut voxels = decode(data, n, dtype, h.endian).ok_or_else(|| {
         format_err(
             path,

@@ -33,9 +33,21 @@ pub enum Encoding {
 }
 
 /// Reads a NRRD file, attached or detached.
+///
+/// Reads are bounded by what the header's voxels need: a header longer than [`MAX_HEADER`], a
+/// data file outside the header's folder, gzip data that expands past the voxels, or more data
+/// than they take, is refused before the memory is taken.
 pub fn read_nrrd(path: &Path) -> Result<Volume, ImagingError> {
-    let bytes = std::fs::read(path).map_err(|e| read_err(path, e))?;
+    let (file, len) = gz::open_file(path)?;
+    let mut file = std::io::BufReader::new(file);
+    let mut bytes = gz::read_prefix(&mut file, MAX_HEADER, path)?;
     let (fields, data_start) = parse_header(&bytes, path)?;
+    if data_start == bytes.len() && len > MAX_HEADER as u64 {
+        return Err(format_err(
+            path,
+            format!("no blank line ends the header in its first {MAX_HEADER} bytes"),
+        ));
+    }
     let get = |k: &str| fields.get(k).map(String::as_str);
     let dtype = data_type(get("type"), path)?;
     let dims = sizes(get("dimension"), get("sizes"), path)?;
@@ -51,19 +63,54 @@ pub fn read_nrrd(path: &Path) -> Result<Volume, ImagingError> {
     };
     let encoding = encoding(get("encoding"), path)?;
     let lps = lps_affine(&fields, path)?;
-    let n = dims[0] * dims[1] * dims[2];
+    let n = gz::voxel_count(dims, path)?;
+    let limit = stored_limit(n, dtype, encoding, &fields);
     let voxels = match get("data file").or(get("datafile")) {
         None => {
+            let (rest, _) = gz::read_at_most(&mut file, limit, path)?;
+            bytes.extend(rest);
             let data = bytes.get(data_start..).unwrap_or(&[]);
             decode_data(data, n, dtype, endian, encoding, &fields, path)?
         }
         Some(name) => {
             let data_path = detached_path(path, name)?;
-            let data = std::fs::read(&data_path).map_err(|e| read_err(&data_path, e))?;
+            let (data_file, data_len) = gz::open_file(&data_path)?;
+            if data_len > limit as u64 {
+                return Err(format_err(
+                    &data_path,
+                    format!("{data_len} bytes: more than the header's {n} voxels take"),
+                ));
+            }
+            let (data, _) = gz::read_at_most(data_file, limit, &data_path)?;
             decode_data(&data, n, dtype, endian, encoding, &fields, &data_path)?
         }
     };
     Volume::new(dims, voxels, lps).map_err(|e| format_err(path, e.to_string()))
+}
+
+/// The longest header read (1 MiB; Slicer's are under 1 KiB).
+pub const MAX_HEADER: usize = 1 << 20;
+
+/// The most bytes the stored data of `n` voxels may take: raw and gzip the voxels (gzip never
+/// grows data by more than a small fraction) plus any `byte skip`, text 32 bytes a voxel, each
+/// with 64 KiB for skipped lines.
+fn stored_limit(
+    n: usize,
+    dtype: DataType,
+    encoding: Encoding,
+    f: &HashMap<String, String>,
+) -> usize {
+    let skip = f
+        .get("byte skip")
+        .and_then(|v| v.parse::<usize>().ok())
+        .unwrap_or(0)
+        .min(1 << 30);
+    let raw = n * dtype.size() + skip + (64 << 10);
+    match encoding {
+        Encoding::Raw => raw,
+        Encoding::Gzip => raw + raw / 64,
+        Encoding::Text => n * 32 + (64 << 10),
+    }
 }
 
 /// The header's fields (keys lower-case) and where the attached data starts.
@@ -258,11 +305,32 @@ fn detached_path(header: &Path, name: &str) -> Result<PathBuf, ImagingError> {
             format!("data file {name:?}: only a single data file"),
         ));
     }
+    // The data file lies in the header's folder or below it: a header cannot name any path
+    // on the machine (`/dev/zero`, `/etc/passwd`, `../..`), symbolic links included.
     let p = Path::new(name);
-    Ok(match header.parent() {
-        Some(dir) if p.is_relative() => dir.join(p),
-        _ => p.to_path_buf(),
-    })
+    let outside = || {
+        format_err(
+            header,
+            format!("data file {name:?} is not inside the header's folder"),
+        )
+    };
+    if !p.is_relative()
+        || p.components()
+            .any(|c| !matches!(c, std::path::Component::Normal(_)))
+    {
+        return Err(outside());
+    }
+    let dir = match header.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let joined = dir.join(p);
+    let real = joined.canonicalize().map_err(|e| read_err(&joined, e))?;
+    let real_dir = dir.canonicalize().map_err(|e| read_err(dir, e))?;
+    if !real.starts_with(&real_dir) {
+        return Err(outside());
+    }
+    Ok(real)
 }
 
 fn skip_lines(data: &[u8], lines: usize) -> &[u8] {
@@ -293,15 +361,16 @@ fn decode_data(
     };
     let data = skip_lines(data, usize::try_from(number("line skip")?).unwrap_or(0));
     let byte_skip = number("byte skip")?;
+    let need = n.saturating_mul(dtype.size());
     let unpacked;
     let data = match encoding {
         Encoding::Gzip => {
-            unpacked = gz::gunzip(data, path)?;
+            let skip = usize::try_from(byte_skip).unwrap_or(0);
+            unpacked = gz::gunzip(data, need.saturating_add(skip), path)?;
             &unpacked[..]
         }
         _ => data,
     };
-    let need = n.saturating_mul(dtype.size());
     let data = match byte_skip {
         -1 if encoding == Encoding::Raw => data.get(data.len().saturating_sub(need)..),
         s if s >= 0 => data.get(usize::try_from(s).unwrap_or(usize::MAX)..),
