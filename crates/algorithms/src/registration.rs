@@ -177,35 +177,63 @@ pub fn fle_from_fre(fre_rms_mm: f64, n: usize) -> Result<f64, RegistrationError>
 /// ⟨TRE²(r)⟩ ≈ ⟨FLE²⟩/N · (1 + ⅓ Σₖ dₖ²/fₖ²), where dₖ is the target's distance from the k-th
 /// principal axis of the fiducial configuration and fₖ the RMS distance of the fiducials from
 /// that axis. The axes pass through the fiducials' centroid, so the fiducials may lie anywhere.
-/// Fiducials and target are in the same (moving) frame; FLE is isotropic and 3-D RMS.
+/// Fiducials and target are in the same (moving) frame; FLE is isotropic and 3-D RMS. For many
+/// targets, [`TrePredictor`] analyses the fiducials once.
 pub fn predicted_tre_rms(
     fiducials: &[Point3<f64>],
     fle_rms_mm: f64,
     target: &Point3<f64>,
 ) -> Result<f64, RegistrationError> {
-    if fiducials.len() < 3 {
-        return Err(RegistrationError::TooFewPoints(fiducials.len()));
-    }
-    check_finite(fiducials, "fiducials")?;
-    check_finite(std::slice::from_ref(target), "target")?;
-    if !fle_rms_mm.is_finite() || fle_rms_mm < 0.0 {
-        return Err(RegistrationError::BadFle(fle_rms_mm));
-    }
-    check_not_collinear(fiducials, "fiducial")?;
-    let (var, axes) = principal_axes(fiducials);
-    let centroid = weighted_centroid(fiducials, &vec![1.0; fiducials.len()]);
-    let r = target.coords - centroid;
-    // Squared distance from axis k is |r|² - (r·eₖ)²; for the fiducials, the mean of that is
-    // the sum of the other two principal variances.
-    let total: f64 = var.sum();
-    let ratio: f64 = (0..3)
-        .map(|k| {
-            let along = r.dot(&axes.column(k));
-            (r.norm_squared() - along * along) / (total - var[k])
+    TrePredictor::new(fiducials, fle_rms_mm)?.at(target)
+}
+
+/// Eq. 46 for one fiducial configuration: its principal axes computed once, each target then
+/// in constant time (N fiducials and T targets cost N + T, not N · T).
+#[derive(Debug, Clone)]
+pub struct TrePredictor {
+    centroid: Vector3<f64>,
+    variances: Vector3<f64>,
+    axes: Matrix3<f64>,
+    fle_rms_mm: f64,
+    n: f64,
+}
+
+impl TrePredictor {
+    pub fn new(fiducials: &[Point3<f64>], fle_rms_mm: f64) -> Result<Self, RegistrationError> {
+        if fiducials.len() < 3 {
+            return Err(RegistrationError::TooFewPoints(fiducials.len()));
+        }
+        check_finite(fiducials, "fiducials")?;
+        if !fle_rms_mm.is_finite() || fle_rms_mm < 0.0 {
+            return Err(RegistrationError::BadFle(fle_rms_mm));
+        }
+        check_not_collinear(fiducials, "fiducial")?;
+        let (variances, axes) = principal_axes(fiducials);
+        Ok(Self {
+            centroid: weighted_centroid(fiducials, &vec![1.0; fiducials.len()]),
+            variances,
+            axes,
+            fle_rms_mm,
+            n: fiducials.len() as f64,
         })
-        .sum();
-    let n = fiducials.len() as f64;
-    Ok((fle_rms_mm * fle_rms_mm / n * (1.0 + ratio / 3.0)).sqrt())
+    }
+
+    /// The predicted RMS TRE at `target`, mm.
+    pub fn at(&self, target: &Point3<f64>) -> Result<f64, RegistrationError> {
+        check_finite(std::slice::from_ref(target), "target")?;
+        let r = target.coords - self.centroid;
+        // Squared distance from axis k is |r|² - (r·eₖ)²; for the fiducials, the mean of that
+        // is the sum of the other two principal variances.
+        let total: f64 = self.variances.sum();
+        let ratio: f64 = (0..3)
+            .map(|k| {
+                let along = r.dot(&self.axes.column(k));
+                (r.norm_squared() - along * along) / (total - self.variances[k])
+            })
+            .sum();
+        let fle = self.fle_rms_mm;
+        Ok((fle * fle / self.n * (1.0 + ratio / 3.0)).sqrt())
+    }
 }
 
 #[cfg(test)]

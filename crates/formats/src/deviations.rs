@@ -26,8 +26,9 @@ pub fn parse_deviations(text: &str, origin: &Path) -> Result<Vec<[f64; 2]>, Form
     };
     rows.into_iter()
         .map(|(at, r)| match r[..] {
-            [x, y] if x.is_finite() && y.is_finite() => Ok([x, y]),
-            [_, _] => Err(invalid(origin, at, "deviation is not finite")),
+            [x, y] => crate::in_reach(&[x, y], "deviation")
+                .map(|()| [x, y])
+                .map_err(|m| invalid(origin, at, m)),
             _ => Err(invalid(
                 origin,
                 at,

@@ -40,6 +40,24 @@ pub mod sim;
 pub mod system;
 
 pub use error::FormatError;
+
+/// The largest coordinate, translation or deviation read from a file, mm (1 km): no tracker,
+/// robot or CT measures further, and a larger number overflows the statistics built on it.
+pub const MAX_COORDINATE_MM: f64 = 1e6;
+
+/// Whether every value is finite and within [`MAX_COORDINATE_MM`]; the message says which not.
+pub(crate) fn in_reach(values: &[f64], what: &str) -> Result<(), String> {
+    match values
+        .iter()
+        .find(|v| !(v.is_finite() && v.abs() <= MAX_COORDINATE_MM))
+    {
+        Some(v) if v.is_finite() => Err(format!(
+            "{what} {values:?}: {v} is beyond {MAX_COORDINATE_MM} mm"
+        )),
+        Some(_) => Err(format!("{what} {values:?} is not finite")),
+        None => Ok(()),
+    }
+}
 pub use markups::{Fiducial, Markup, MarkupType, Trajectory};
 pub use points::read_points;
 pub use poses::{CsvLayout, TimedPose, read_poses};

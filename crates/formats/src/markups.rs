@@ -346,9 +346,7 @@ pub(crate) fn three_finite(v: &[f64]) -> Result<[f64; 3], String> {
     let p: [f64; 3] = v
         .try_into()
         .map_err(|_| format!("position has {} numbers, expected 3 (x, y, z)", v.len()))?;
-    if p.iter().any(|x| !x.is_finite()) {
-        return Err(format!("position {p:?} is not finite"));
-    }
+    crate::in_reach(&p, "position")?;
     Ok(p)
 }
 

@@ -95,6 +95,11 @@ impl EntryError {
     }
 }
 
+/// A pose's translation within [`crate::MAX_COORDINATE_MM`].
+fn within_reach(pose: &Isometry3<f64>) -> Result<(), String> {
+    crate::in_reach(pose.translation.vector.as_slice(), "translation")
+}
+
 fn json_entry(v: &Value) -> Result<TimedPose, EntryError> {
     let (t_s, matrix) = match v {
         Value::Array(_) => (None, v),
@@ -128,6 +133,7 @@ fn json_entry(v: &Value) -> Result<TimedPose, EntryError> {
     };
     let rows = json_rows(matrix).map_err(EntryError::Shape)?;
     let pose = from_matrix(&matrix_from_rows(&rows)).map_err(EntryError::Pose)?;
+    within_reach(&pose).map_err(EntryError::Shape)?;
     Ok(TimedPose { t_s, pose })
 }
 
@@ -310,6 +316,7 @@ pub fn parse_poses_csv(text: &str, origin: &Path) -> Result<Vec<TimedPose>, Form
             location: at(),
             cause,
         })?;
+        within_reach(&pose).map_err(|m| invalid(origin, at(), m))?;
         out.push(TimedPose { t_s, pose });
     }
     Ok(out)

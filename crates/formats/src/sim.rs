@@ -28,6 +28,9 @@ pub struct SimPhantomsConfig {
     pub absolute: AbsoluteBlockConfig,
 }
 
+/// The most holes a lateral block may have.
+pub const MAX_HOLES: usize = 400;
+
 /// `[sim.phantoms.lateral]`: the aluminium block of sec. 6.1.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -347,6 +350,34 @@ impl SimConfig {
                 "needs at least one hole each way",
             ));
         }
+        let holes = l.hole_grid[0].saturating_mul(l.hole_grid[1]);
+        if holes > MAX_HOLES {
+            return Err(issue(
+                "sim.phantoms.lateral.hole_grid",
+                format!(
+                    "{holes} holes: at most {MAX_HOLES} are drilled (the paper's block has 24)"
+                ),
+            ));
+        }
+        positive(
+            "sim.phantoms.lateral.hole_diameter_mm",
+            l.hole_diameter_mm,
+            100.0,
+            "mm",
+        )?;
+        for axis in 0..2 {
+            let (n, pitch) = (l.hole_grid[axis] as f64, l.hole_pitch_mm[axis]);
+            let span = (n - 1.0) * pitch + l.hole_diameter_mm;
+            if !(pitch.is_finite() && pitch >= l.hole_diameter_mm && span <= l.size_mm[axis]) {
+                return Err(issue(
+                    "sim.phantoms.lateral.hole_pitch_mm",
+                    format!(
+                        "{} holes of {} mm at a {pitch} mm pitch do not fit side by side in the block's {} mm",
+                        l.hole_grid[axis], l.hole_diameter_mm, l.size_mm[axis]
+                    ),
+                ));
+            }
+        }
         for t in &a.trajectories {
             positive(
                 "sim.phantoms.absolute.trajectories.depth_mm",
@@ -393,5 +424,29 @@ mod tests {
         let mut bad = SimConfig::default();
         bad.tracker.volume_far_mm = 900.0;
         assert_eq!(bad.validate().unwrap_err().key, "sim.tracker.volume_far_mm");
+    }
+
+    #[test]
+    fn a_hole_grid_too_large_to_drill_or_to_fit_is_refused() {
+        let with_grid = |grid: [usize; 2], pitch: [f64; 2]| {
+            let mut c = SimConfig::default();
+            c.phantoms.lateral.hole_grid = grid;
+            c.phantoms.lateral.hole_pitch_mm = pitch;
+            c.validate().map_err(|e| (e.key, e.message))
+        };
+        let (key, message) = with_grid([100_000, 100_000], [20.0, 16.0]).unwrap_err();
+        assert_eq!(key, "sim.phantoms.lateral.hole_grid");
+        assert!(message.contains("10000000000 holes"), "{message}");
+        let (key, _) = with_grid([7, 4], [20.0, 16.0]).unwrap_err();
+        assert_eq!(
+            key, "sim.phantoms.lateral.hole_pitch_mm",
+            "7 x 20 mm in 125 mm"
+        );
+        let (key, _) = with_grid([6, 4], [5.0, 16.0]).unwrap_err();
+        assert_eq!(
+            key, "sim.phantoms.lateral.hole_pitch_mm",
+            "10 mm holes 5 mm apart"
+        );
+        assert!(with_grid([6, 4], [20.0, 16.0]).is_ok());
     }
 }

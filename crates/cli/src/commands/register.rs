@@ -3,7 +3,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use otodrill_algorithms::registration::{fle_from_fre, predicted_tre_rms, register};
+use otodrill_algorithms::registration::{TrePredictor, fle_from_fre, register};
 use otodrill_formats::setup::SCHEMA_VERSION;
 use otodrill_geometry::frames::Marker;
 use serde_json::json;
@@ -47,9 +47,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Some(p) => read(p, "target")?,
         None => Vec::new(),
     };
+    let predictor = TrePredictor::new(&moving, fle)?;
     let tre: Vec<f64> = targets
         .iter()
-        .map(|t| predicted_tre_rms(&moving, fle, t))
+        .map(|t| predictor.at(t))
         .collect::<Result<_, _>>()?;
     output::print(&json!({
         "schema_version": SCHEMA_VERSION,
