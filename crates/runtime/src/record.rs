@@ -63,11 +63,6 @@ pub enum RecordError {
         path: PathBuf,
         cause: std::io::Error,
     },
-    #[error("cannot read {}: {cause}", path.display())]
-    Read {
-        path: PathBuf,
-        cause: std::io::Error,
-    },
     #[error("{}: {cause}", path.display())]
     Mcap { path: PathBuf, cause: McapError },
     /// A readable MCAP file that is not a loop recording (or not a whole one).

@@ -175,7 +175,16 @@ fn a_truncated_or_foreign_file_is_a_clear_error() {
     let err = replay(&path, &GainOverrides::default()).unwrap_err();
     assert!(err.to_string().contains("not an MCAP file"), "{err}");
     let missing = replay(&dir.path().join("none.mcap"), &GainOverrides::default()).unwrap_err();
-    assert!(matches!(missing, RecordError::Read { .. }), "{missing}");
+    let text = missing.to_string();
+    assert!(
+        matches!(missing, RecordError::File(_))
+            && text.contains("cannot read")
+            && text.contains("none.mcap"),
+        "{missing}"
+    );
+    std::os::unix::fs::symlink("/dev/zero", dir.path().join("zero.mcap")).unwrap();
+    let zero = replay(&dir.path().join("zero.mcap"), &GainOverrides::default()).unwrap_err();
+    assert!(zero.to_string().contains("not a regular file"), "{zero}");
 }
 
 #[test]
