@@ -79,7 +79,7 @@ fn walk_through(system: &str) {
     let record = d.path().join("run.mcap");
     // The loop holds the robot at the first cycle without its state. On this 2-core machine,
     // not a real-time one, a scheduling stall can cost one (the controller's reply latency in
-    // sim world's stderr shows it): a run lost to the robot link is tried once more, and said.
+    // sim world's stderr shows it): a run lost to the robot link is tried again, and said.
     let attempt = || {
         let (robot, tracker) = match system {
             "hannover" => (free_udp_port(), free_udp_port()),
@@ -174,16 +174,21 @@ fn walk_through(system: &str) {
         let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
         (summary, stderr, world_out, world_err)
     };
-    let (summary, stderr, world_out, world_err) = match attempt() {
-        (first, err, _, world_err) if first["stopped_by"] == "robot-link" => {
-            eprintln!(
-                "{system}: the robot link was lost ({}), once more; run: {err}\nsim world: {world_err}",
-                first["last_device_error"]
-            );
-            attempt()
+    // Up to two more tries: on this machine the simulated controller has been seen silent for
+    // about 116 ms, under the load of the whole test suite, in one Hannover run of two.
+    let mut result = attempt();
+    for _ in 0..2 {
+        let (first, err, _, world_err) = &result;
+        if first["stopped_by"] != "robot-link" {
+            break;
         }
-        done => done,
-    };
+        eprintln!(
+            "{system}: the robot link was lost ({}), once more; run: {err}\nsim world: {world_err}",
+            first["last_device_error"]
+        );
+        result = attempt();
+    }
+    let (summary, stderr, world_out, world_err) = result;
     eprintln!("{system}: {stderr}");
     assert_eq!(
         summary["final_state"], "done",
