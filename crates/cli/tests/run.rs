@@ -361,10 +361,25 @@ fn without_rob_t_base_run_calibrates_the_robot_base_itself_then_drills() {
     let record = f.dir.join("calibrated.mcap");
     let t0 = Instant::now();
     let setup = f.setup_files(&f.drill_calibration);
-    let (run, sim) = start(&f, &setup, &p, ("4", &record), &[]);
-    let out = summary_of(run);
+    // A scheduling stall on this 2-core machine has cost the robot link (the simulated
+    // controller silent for about 115 ms): such a run is tried up to twice more, and said.
+    let attempt = || {
+        let (run, sim) = start(&f, &setup, &p, ("4", &record), &[]);
+        let out = summary_of(run);
+        (out, stop(sim))
+    };
+    let (mut out, mut sim_err) = attempt();
+    for _ in 0..2 {
+        if out["stopped_by"] != "robot-link" {
+            break;
+        }
+        eprintln!(
+            "the robot link was lost ({}), once more",
+            out["last_device_error"]
+        );
+        (out, sim_err) = attempt();
+    }
     let took = t0.elapsed();
-    let sim_err = stop(sim);
     let base = &out["rob_T_base"];
     eprintln!("rob_T_base: {base:#}; the run took {took:?}");
     assert_eq!(base["calibrated_here"], true, "{out:#}");
