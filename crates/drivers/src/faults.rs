@@ -93,6 +93,12 @@ impl FaultLog {
 
     /// Counts one fault of `kind` and logs `message` (the oldest entry goes when full).
     pub fn record(&mut self, kind: FaultKind, message: impl Into<String>) {
+        self.record_with(kind, || message.into());
+    }
+
+    /// As [`FaultLog::record`], the message made only when it is logged: a flood of a kind
+    /// logged once costs no formatting after the first.
+    pub fn record_with(&mut self, kind: FaultKind, message: impl FnOnce() -> String) {
         if let Some(c) = self.counts.get_mut(kind.index()) {
             *c = c.saturating_add(1);
         }
@@ -102,11 +108,15 @@ impl FaultLog {
         if LOGGED_ONCE.contains(&kind) && self.count(kind) > 1 {
             return; // what a flood repeats is logged the first time only
         }
+        self.log(format!("{}: {}", kind.name(), message()));
+    }
+
+    /// Keeps `line`, the oldest going when the log is full.
+    fn log(&mut self, line: String) {
         if self.recent.len() >= FAULT_LOG_LEN {
             self.recent.pop_front();
         }
-        self.recent
-            .push_back(format!("{}: {}", kind.name(), message.into()));
+        self.recent.push_back(line);
     }
 
     pub fn count(&self, kind: FaultKind) -> u64 {
@@ -138,10 +148,7 @@ impl FaultLog {
 
     /// Logs `message` without counting a fault (a notice, e.g. which sender was kept).
     pub fn note(&mut self, message: impl Into<String>) {
-        if self.recent.len() >= FAULT_LOG_LEN {
-            self.recent.pop_front();
-        }
-        self.recent.push_back(message.into());
+        self.log(message.into());
     }
 
     /// Removes and returns the logged messages (the counts stay).

@@ -93,6 +93,20 @@ fn strip_position(mut s: String) -> String {
 /// The largest text file read (256 MiB: an hour of poses at 60 Hz is about 25 MB).
 pub const MAX_TEXT_BYTES: u64 = 256 << 20;
 
+/// `path` opened for reading, with its length; a device (`/dev/zero`), a pipe or a folder is
+/// refused (`InvalidInput`, "not a regular file") before anything is read.
+pub fn open_regular(path: &Path) -> std::io::Result<(std::fs::File, u64)> {
+    let file = std::fs::File::open(path)?;
+    let meta = file.metadata()?;
+    if !meta.is_file() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file",
+        ));
+    }
+    Ok((file, meta.len()))
+}
+
 /// The bytes of `path`, refused before any is read when it is not a regular file (a device
 /// such as `/dev/zero`, a pipe) or holds more than `limit` bytes.
 pub fn read_bounded(path: &Path, limit: u64) -> Result<Vec<u8>, FormatError> {
@@ -102,18 +116,13 @@ pub fn read_bounded(path: &Path, limit: u64) -> Result<Vec<u8>, FormatError> {
         cause,
     };
     let refuse = |message: String| invalid(path, "file", message);
-    let file = std::fs::File::open(path).map_err(read_err)?;
-    let meta = file.metadata().map_err(read_err)?;
-    if !meta.is_file() {
-        return Err(refuse("not a regular file".into()));
-    }
-    if meta.len() > limit {
+    let (file, len) = open_regular(path).map_err(read_err)?;
+    if len > limit {
         return Err(refuse(format!(
-            "{} bytes, more than the {limit} read at most",
-            meta.len()
+            "{len} bytes, more than the {limit} read at most"
         )));
     }
-    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    let mut bytes = Vec::with_capacity(len as usize);
     // The file may grow while it is read: never more than the limit.
     file.take(limit.saturating_add(1))
         .read_to_end(&mut bytes)

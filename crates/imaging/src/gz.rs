@@ -33,12 +33,7 @@ pub fn voxel_count(dims: [usize; 3], path: &Path) -> Result<usize, ImagingError>
 /// `path` opened for reading, with its length; a device (`/dev/zero`), a pipe or a folder is
 /// refused before anything is read.
 pub fn open_file(path: &Path) -> Result<(File, u64), ImagingError> {
-    let file = File::open(path).map_err(|e| read_err(path, e))?;
-    let meta = file.metadata().map_err(|e| read_err(path, e))?;
-    if !meta.is_file() {
-        return Err(format_err(path, "not a regular file"));
-    }
-    Ok((file, meta.len()))
+    otodrill_formats::error::open_regular(path).map_err(|e| read_err(path, e))
 }
 
 /// `path` as a stream of its bytes, gunzipped when it starts with the gzip magic; whether it
@@ -46,26 +41,24 @@ pub fn open_file(path: &Path) -> Result<(File, u64), ImagingError> {
 pub fn open_maybe_gz(path: &Path) -> Result<(Box<dyn Read>, bool), ImagingError> {
     let (file, _) = open_file(path)?;
     let mut r = BufReader::new(file);
-    let mut magic = [0u8; 2];
     let head = std::io::BufRead::fill_buf(&mut r).map_err(|e| read_err(path, e))?;
-    let compressed = head.len() >= 2 && {
-        magic.copy_from_slice(&head[..2]);
-        magic == GZIP_MAGIC
-    };
-    Ok(if compressed {
+    Ok(if head.starts_with(&GZIP_MAGIC) {
         (Box::new(MultiGzDecoder::new(r)), true)
     } else {
         (Box::new(r), false)
     })
 }
 
+/// At most `n` bytes of `r`, the rest left unread.
+fn take_to_end(r: impl Read, n: usize) -> std::io::Result<Vec<u8>> {
+    let mut out = Vec::new();
+    r.take(n as u64).read_to_end(&mut out)?;
+    Ok(out)
+}
+
 /// The first `n` bytes of `r` (fewer if it ends), the rest left unread.
 pub fn read_prefix(r: impl Read, n: usize, path: &Path) -> Result<Vec<u8>, ImagingError> {
-    let mut out = Vec::new();
-    r.take(n as u64)
-        .read_to_end(&mut out)
-        .map_err(|e| format_err(path, format!("reading the file: {e}")))?;
-    Ok(out)
+    take_to_end(r, n).map_err(|e| format_err(path, format!("reading the file: {e}")))
 }
 
 /// Up to `limit` bytes of `r`, and whether more followed (what a header did not account for).
@@ -74,9 +67,7 @@ pub fn read_at_most(
     limit: usize,
     path: &Path,
 ) -> Result<(Vec<u8>, bool), ImagingError> {
-    let mut out = Vec::new();
-    r.take(limit as u64 + 1)
-        .read_to_end(&mut out)
+    let mut out = take_to_end(r, limit + 1)
         .map_err(|e| format_err(path, format!("reading the data: {e}")))?;
     let more = out.len() > limit;
     out.truncate(limit);
@@ -86,10 +77,7 @@ pub fn read_at_most(
 /// Decompresses a gzip stream (all members) of at most `limit` bytes: one that expands past
 /// it is refused before the memory is taken. `path` names it in errors.
 pub fn gunzip(data: &[u8], limit: usize, path: &Path) -> Result<Vec<u8>, ImagingError> {
-    let mut out = Vec::new();
-    MultiGzDecoder::new(data)
-        .take(limit as u64 + 1)
-        .read_to_end(&mut out)
+    let out = take_to_end(MultiGzDecoder::new(data), limit + 1)
         .map_err(|e| format_err(path, format!("bad gzip data: {e}")))?;
     if out.len() > limit {
         return Err(format_err(

@@ -55,7 +55,7 @@ pub struct DtrackConfig {
     /// Names for body ids, overriding `Body<id>`.
     pub names: Vec<(u32, String)>,
     /// The tracker computer's address: datagrams from any other are ignored (any source port).
-    /// `None`: the first sender of a good frame is kept.
+    /// `None`: the first sender of a good frame is kept (and becomes this).
     pub sender: Option<IpAddr>,
 }
 
@@ -96,7 +96,6 @@ pub struct DtrackTracker {
     first_poll: Option<TimeUs>,
     seen: BTreeSet<u32>,
     clock: ClockMap,
-    sender: Option<IpAddr>,
     lost: bool,
     synthetic: u64,
     frames: u64,
@@ -112,7 +111,6 @@ impl DtrackTracker {
         socket
             .set_nonblocking(true)
             .map_err(|e| DeviceError::Io(e.to_string()))?;
-        let sender = config.sender;
         Ok(Self {
             socket,
             config,
@@ -122,7 +120,6 @@ impl DtrackTracker {
             first_poll: None,
             seen: BTreeSet::new(),
             clock: ClockMap::default(),
-            sender,
             lost: false,
             synthetic: 0,
             frames: 0,
@@ -158,9 +155,10 @@ impl DtrackTracker {
         self.datagrams
     }
 
-    /// The tracker's address frames are taken from, once known.
+    /// The tracker's address frames are taken from: the configured one, or the first good
+    /// sender's once known.
     pub fn sender(&self) -> Option<IpAddr> {
-        self.sender
+        self.config.sender
     }
 
     fn name(&self, id: u32) -> MarkerId {
@@ -256,10 +254,9 @@ impl DtrackTracker {
             });
         }
         if left_out > 0 {
-            self.faults.record(
-                FaultKind::TooManyBodies,
-                format!("{left_out} bodies beyond the {MAX_BODIES} known ignored"),
-            );
+            self.faults.record_with(FaultKind::TooManyBodies, || {
+                format!("{left_out} bodies beyond the {MAX_BODIES} known ignored")
+            });
         }
         if outlier {
             self.faults.record(
@@ -286,23 +283,19 @@ impl DtrackTracker {
 
     /// Whether a datagram from `from` may be read: the known sender's, or any while none is.
     fn is_from_sender(&mut self, from: SocketAddr) -> bool {
-        if self.sender.is_none_or(|ip| ip == from.ip()) {
+        let Some(sender) = self.config.sender.filter(|ip| *ip != from.ip()) else {
             return true;
-        }
-        self.faults.record(
-            FaultKind::Foreign,
-            format!(
-                "datagrams from {from} ignored: frames come from the tracker at {}",
-                self.sender.map_or(String::new(), |s| s.to_string())
-            ),
-        );
+        };
+        self.faults.record_with(FaultKind::Foreign, || {
+            format!("datagrams from {from} ignored: frames come from the tracker at {sender}")
+        });
         false
     }
 
     /// Keeps `from` as the sender after its first good frame, when none was named.
     fn keep_sender(&mut self, from: SocketAddr) {
-        if self.sender.is_none() {
-            self.sender = Some(from.ip());
+        if self.config.sender.is_none() {
+            self.config.sender = Some(from.ip());
             self.faults.note(format!(
                 "frames are taken from {} only (the first sender; name it with ?peer=IP)",
                 from.ip()
