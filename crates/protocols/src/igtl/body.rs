@@ -282,7 +282,8 @@ impl Body {
     }
 }
 
-/// 28 bytes (quaternion ox oy oz w) or 24 (ox oy oz; w = sqrt(1 - |v|^2) >= 0). `None`: size.
+/// 28 bytes (quaternion ox oy oz w) or 24 (ox oy oz; w = sqrt(1 - |v|^2) >= 0, rounded to f32).
+/// `None`: size.
 fn position(c: &[u8]) -> Option<Result<PositionBody, IgtlError>> {
     let v: [f64; 7] = match c.len() {
         28 => match f32s(c, "POSITION") {
@@ -297,7 +298,9 @@ fn position(c: &[u8]) -> Option<Result<PositionBody, IgtlError>> {
                 x,
                 y,
                 z,
-                (1.0 - (x * x + y * y + z * z)).max(0.0).sqrt(),
+                // As the 28-byte form would carry it (an f32), so that what is decoded
+                // encodes and decodes back to itself.
+                f64::from((1.0 - (x * x + y * y + z * z)).max(0.0).sqrt() as f32),
             ],
             Err(e) => return Some(Err(e)),
         },

@@ -440,3 +440,27 @@ fn a_burst_of_small_messages_decodes_in_linear_time() {
         started.elapsed()
     );
 }
+
+/// Found by the `igtl` fuzz target: a 24-byte POSITION (w left out) decoded w in f64, which
+/// the 28-byte encoding rounds to f32, so the message did not decode back to itself.
+#[test]
+fn a_position_without_w_re_encodes_and_decodes_to_itself() {
+    let mut body = Vec::new();
+    for v in [0.0f32, 0.0, 1.0, 0.0, -0.5, 0.0] {
+        body.extend_from_slice(&v.to_be_bytes());
+    }
+    let bytes = golden("POSITION", &body, 0, 1);
+    let unchecked = DecoderConfig {
+        verify_crc: false,
+        ..DecoderConfig::default()
+    };
+    let (m, _) = decode(&bytes, &unchecked).unwrap();
+    let Body::Position(p) = &m.body else {
+        panic!("{m:?}")
+    };
+    assert_eq!(p.quaternion_wxyz[0], f64::from(0.75f32.sqrt()));
+    let mut out = Vec::new();
+    encode(&m, &mut out).unwrap();
+    let (back, _) = decode(&out, &DecoderConfig::default()).unwrap();
+    assert_eq!(back.body, m.body);
+}
