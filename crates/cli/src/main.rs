@@ -46,6 +46,10 @@ enum Command {
     /// A fault campaign: many simulated sessions with random faults, judged by the supervisor's
     /// promises (docs/campaign.md).
     Campaign(commands::campaign::Args),
+    /// Studies over many seeds: `study accuracy` (Table 1 as distributions beside the paper's)
+    /// and `study fit` (the simulator's unknown magnitudes against Table 1); docs/simulator.md.
+    #[command(subcommand)]
+    Study(commands::study::Study),
     /// Replay a recorded control loop from its inputs and compare its commands bit for bit.
     Replay(commands::replay::Args),
     /// Drill in real time against real devices, recorded to MCAP (docs/run.md).
@@ -70,6 +74,7 @@ fn main() -> ExitCode {
         Command::Jog(a) => commands::jog::run(a),
         Command::Replay(a) => commands::replay::run(a),
         Command::Campaign(a) => commands::campaign::run(a),
+        Command::Study(s) => commands::study::run(s),
         Command::Run(a) => commands::run::run(*a),
         Command::Figure(c) => commands::figure::run(c),
     };

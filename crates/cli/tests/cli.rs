@@ -637,6 +637,25 @@ fn demo_writes_a_report_with_figures() {
         report["lateral"], *lateral,
         "the first system again at the top level"
     );
+    // Where this seed falls among the committed study's seeds, and the prediction's radii.
+    let w = &report["within_study"];
+    assert_eq!(w["study"], "studies/seeds-1-20/study.json");
+    let rank = &w["systems"]["hannover"]["top"]["mean_plus_radius_mm"];
+    assert!(
+        (0.0..=1.0).contains(&rank["rank"].as_f64().unwrap()),
+        "{rank}"
+    );
+    assert!(rank["p10"].as_f64().unwrap() <= rank["p90"].as_f64().unwrap());
+    let p = &report["systems"]["hannover"]["prediction"]["lateral"]["top"];
+    assert!(
+        p["predicted_lateral_radius_99_mm"].as_f64().unwrap()
+            < p["predicted_lateral_radius_999_mm"].as_f64().unwrap(),
+        "{p}"
+    );
+    assert!(
+        p["inside_predicted_radius_99"].as_f64().unwrap()
+            <= p["inside_predicted_radius"].as_f64().unwrap()
+    );
     let md = std::fs::read_to_string(dir.path().join("report.md")).unwrap();
     assert!(md.contains("Hannover, top side | paper") && md.contains("lateral-hannover-top.png"));
     // Same seed, same report.

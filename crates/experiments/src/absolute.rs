@@ -108,7 +108,8 @@ pub fn run_absolute(
         .iter()
         .map(|t| (t.entry_lps_mm, t.target_lps_mm))
         .collect();
-    let predicted = predict_targets(&p.measured(), &img, &lines).map_err(ExperimentError::from)?;
+    let predicted =
+        predict_targets(&p.measured(cfg), &img, &lines).map_err(ExperimentError::from)?;
     let mut failed = Vec::new();
     for (t, _) in plan.iter().zip(&block.channels) {
         let s = drill_channel(link.as_mut(), cfg, &p, t.entry_lps_mm, t.target_lps_mm)?;

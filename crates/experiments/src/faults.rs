@@ -52,7 +52,7 @@ pub fn run_with_faults(
     let shared = SharedWorld::new(World::from_system(cfg, seed)?);
     let block = lateral_block_from(&cfg.sim.phantoms.lateral);
     shared.lock().mount(block.clone());
-    let img = block.measured_spheres(cfg.sim.phantoms.lateral.calliper_resolution_mm);
+    let img = crate::lateral::calliper_spheres(cfg, &block, seed);
     let (entry, target) =
         plan.unwrap_or_else(|| (block.channels[10].entry, block.channels[10].target));
     let mut link = open_link(cfg, &shared, wire)?;

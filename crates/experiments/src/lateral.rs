@@ -11,10 +11,11 @@ use otodrill_runtime::procedure::State;
 use otodrill_sim::link::{Direct, SimLink};
 use otodrill_sim::lockstep::{Loopback, LoopbackError};
 use otodrill_world::cmm::measure_hole;
-use otodrill_world::phantom::lateral_block_from;
+use otodrill_world::phantom::{Block, lateral_block_from};
 use otodrill_world::seam::SharedWorld;
+use otodrill_world::streams::{Source, Streams};
 use otodrill_world::world::World;
-use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 
 use otodrill_session::prediction::{TargetPrediction, predict_targets};
 
@@ -132,8 +133,8 @@ pub struct LateralResult {
     pub bottom: Vec<[f64; 2]>,
     /// Holes the loop did not finish, with the reason.
     pub failed: Vec<(String, String)>,
-    /// Per hole drilled, the error predicted before drilling where the planned line meets
-    /// the top and the bottom face (from what the workstation measured).
+    /// Per measured deviation (in the same order), the error predicted before drilling where
+    /// the planned line meets the top and the bottom face (from what the workstation measured).
     pub predicted_top: Vec<TargetPrediction>,
     pub predicted_bottom: Vec<TargetPrediction>,
 }
@@ -177,7 +178,7 @@ pub fn run_lateral(
     shared.lock().mount(block.clone());
     let mut link = open_link(cfg, &shared, opts.wire)?;
     // Image space of the lateral experiment: the block's own frame, spheres by calliper.
-    let img = block.measured_spheres(cfg.sim.phantoms.lateral.calliper_resolution_mm);
+    let img = crate::lateral::calliper_spheres(cfg, &block, seed);
     let targets: Vec<Point3<f64>> = block.channels.iter().map(|c| c.target).collect();
     let p: Prepared = prepare(
         link.as_mut(),
@@ -190,7 +191,7 @@ pub fn run_lateral(
     let n = holes
         .unwrap_or(block.channels.len())
         .min(block.channels.len());
-    let measured = p.measured();
+    let measured = p.measured(cfg);
     let at_face = |z: f64| -> Vec<(Point3<f64>, Point3<f64>)> {
         let along = |c: &otodrill_world::phantom::PlannedChannel| {
             let f = face_point(c, z);
@@ -217,8 +218,17 @@ pub fn run_lateral(
         progress(k + 1, n);
     }
     drop(link);
-    measure(&shared.lock(), &block, n, &mut result);
+    let probe_mm = cfg.sim.phantoms.lateral.cmm_probe_error_mm;
+    let mut rng = Streams::new(seed).stream(Source::Cmm);
+    measure(&shared.lock(), &block, n, probe_mm, &mut rng, &mut result);
     Ok(result)
+}
+
+/// The lateral block's sphere positions as the calliper measured them: the image space.
+pub fn calliper_spheres(cfg: &SystemConfig, block: &Block, seed: u64) -> Vec<Point3<f64>> {
+    let l = &cfg.sim.phantoms.lateral;
+    let mut rng = Streams::new(seed).stream(Source::Calliper);
+    block.measured_spheres(l.calliper_resolution_mm, l.calliper_error_mm, &mut rng)
 }
 
 /// Where the planned line of `c` meets the plane `z` of the block's frame.
@@ -227,17 +237,34 @@ fn face_point(c: &otodrill_world::phantom::PlannedChannel, z: f64) -> Point3<f64
     c.entry + d * ((z - c.entry.z) / d.z)
 }
 
-/// The CMM's deviations at both faces, block frame.
-fn measure(world: &World, block: &otodrill_world::phantom::Block, n: usize, r: &mut LateralResult) {
+/// The CMM's deviations at both faces, block frame; a hole the drill did not reach at a face
+/// has no deviation there, and its prediction is dropped with it.
+fn measure(
+    world: &World,
+    block: &Block,
+    n: usize,
+    probe_mm: f64,
+    rng: &mut ChaCha8Rng,
+    r: &mut LateralResult,
+) {
     let Some(m) = world.phantom() else { return };
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    for c in block.channels.iter().take(n) {
+    let (mut top, mut bottom) = (Vec::new(), Vec::new());
+    for (k, c) in block.channels.iter().take(n).enumerate() {
         let planned = |z: f64| face_point(c, z).xy();
-        for (z, out) in [(0.0, &mut r.top), (-block.size_mm[2], &mut r.bottom)] {
-            if let Some(h) = measure_hole(&m.cuts, z, planned(z), 5.0, 0.001, &mut rng) {
+        for (z, out, predicted) in [
+            (0.0, &mut r.top, &mut top),
+            (-block.size_mm[2], &mut r.bottom, &mut bottom),
+        ] {
+            if let Some(h) = measure_hole(&m.cuts, z, planned(z), 5.0, probe_mm, rng) {
                 let d = h.centre - planned(z);
                 out.push([d.x, d.y]);
+                predicted.push(k);
             }
         }
     }
+    let keep = |all: &[TargetPrediction], ks: &[usize]| {
+        ks.iter().filter_map(|k| all.get(*k).copied()).collect()
+    };
+    r.predicted_top = keep(&r.predicted_top, &top);
+    r.predicted_bottom = keep(&r.predicted_bottom, &bottom);
 }

@@ -11,4 +11,6 @@ pub mod faults;
 pub mod figures;
 pub mod fusion_figure;
 pub mod lateral;
+pub mod parallel;
 pub mod setup;
+pub mod study;

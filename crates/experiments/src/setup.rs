@@ -15,7 +15,7 @@ use otodrill_geometry::Transform;
 use otodrill_runtime::cycle::{ControlLoop, LoopConfig};
 use otodrill_runtime::virtual_time::{RunSummary, run, steady_operator};
 use otodrill_session::drill;
-use otodrill_session::prediction::Measured;
+use otodrill_session::prediction::{Hardware, Measured};
 use otodrill_session::setup::{self as session, DrillCalibration, Given, SetupPlan, SetupResult};
 use otodrill_session::station::Station;
 use otodrill_sim::link::SimLink;
@@ -66,9 +66,13 @@ pub struct Prepared {
 }
 
 impl Prepared {
-    /// What the prediction before drilling reads.
-    pub fn measured(&self) -> Measured {
-        Measured::of(&self.plan, &self.result)
+    /// What the prediction before drilling reads: the set-up's measurements and the site's
+    /// hardware from `cfg`.
+    pub fn measured(&self, cfg: &SystemConfig) -> Measured {
+        Measured {
+            hardware: Hardware::of(cfg, &self.result),
+            ..Measured::of(&self.plan, &self.result)
+        }
     }
 }
 

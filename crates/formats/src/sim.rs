@@ -45,8 +45,12 @@ pub struct LateralBlockConfig {
     pub sphere_diameter_mm: f64,
     /// Sphere centres on their mounts, block frame.
     pub spheres_mm: Vec<[f64; 3]>,
-    /// The sphere positions are "measured by calliper" at this resolution.
+    /// The sphere positions are "measured by calliper" at this resolution, each coordinate
+    /// with a Gaussian error of this sd.
     pub calliper_resolution_mm: f64,
+    pub calliper_error_mm: f64,
+    /// The CMM's probing error (sd per probed point) on the holes' walls.
+    pub cmm_probe_error_mm: f64,
 }
 
 impl Default for LateralBlockConfig {
@@ -66,6 +70,8 @@ impl Default for LateralBlockConfig {
                 [62.5, 81.0, -17.5],
             ],
             calliper_resolution_mm: 0.01,
+            calliper_error_mm: 0.012,
+            cmm_probe_error_mm: 0.002,
         }
     }
 }
@@ -183,6 +189,15 @@ pub struct SimTrackerConfig {
     pub jitter_rms_mm: f64,
     /// Over how far the bias changes.
     pub bias_length_scale_mm: f64,
+    /// Temporally correlated drift of each marker, 3-D RMS (part of `tracker.noise_rms_mm`,
+    /// like the jitter), and its time constant.
+    pub drift_rms_mm: f64,
+    pub drift_time_constant_s: f64,
+    /// The marker error along the camera's line of sight over the error across it.
+    pub depth_ratio: f64,
+    /// The distance from the camera at which `tracker.noise_rms_mm` holds; the lateral error
+    /// grows as the distance and the depth error as its square. 0: no distance law.
+    pub reference_distance_mm: f64,
     /// ± uniform jitter on the latency.
     pub latency_jitter_ms: f64,
     pub volume: VolumeShape,
@@ -202,6 +217,10 @@ impl Default for SimTrackerConfig {
         Self {
             jitter_rms_mm: 0.09,
             bias_length_scale_mm: 300.0,
+            drift_rms_mm: 0.0,
+            drift_time_constant_s: 10.0,
+            depth_ratio: 1.0,
+            reference_distance_mm: 0.0,
             latency_jitter_ms: 0.0,
             volume: VolumeShape::Unbounded,
             volume_near_mm: 950.0,
@@ -263,6 +282,20 @@ impl SimConfig {
             t.latency_jitter_ms,
             100.0,
             "ms",
+        )?;
+        non_negative("sim.tracker.drift_rms_mm", t.drift_rms_mm, 10.0, "mm")?;
+        positive(
+            "sim.tracker.drift_time_constant_s",
+            t.drift_time_constant_s,
+            3600.0,
+            "s",
+        )?;
+        positive("sim.tracker.depth_ratio", t.depth_ratio, 20.0, "")?;
+        non_negative(
+            "sim.tracker.reference_distance_mm",
+            t.reference_distance_mm,
+            1e5,
+            "mm",
         )?;
         positive("sim.tracker.volume_near_mm", t.volume_near_mm, 1e5, "mm")?;
         positive("sim.tracker.volume_far_mm", t.volume_far_mm, 1e5, "mm")?;
@@ -396,6 +429,18 @@ impl SimConfig {
             "sim.phantoms.lateral.calliper_resolution_mm",
             l.calliper_resolution_mm,
             1.0,
+            "mm",
+        )?;
+        non_negative(
+            "sim.phantoms.lateral.calliper_error_mm",
+            l.calliper_error_mm,
+            1.0,
+            "mm",
+        )?;
+        non_negative(
+            "sim.phantoms.lateral.cmm_probe_error_mm",
+            l.cmm_probe_error_mm,
+            0.1,
             "mm",
         )?;
         Ok(())

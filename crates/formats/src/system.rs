@@ -461,6 +461,16 @@ impl SystemConfig {
         self.validate_tools()?;
         self.validate_filters()?;
         self.sim.validate()?;
+        let st = &self.sim.tracker;
+        if st.jitter_rms_mm.hypot(st.drift_rms_mm) > self.tracker.noise_rms_mm + 1e-9 {
+            return Err(issue(
+                "sim.tracker.drift_rms_mm",
+                format!(
+                    "the jitter ({} mm) and the drift ({} mm) add in power to more than the tracker's accuracy, tracker.noise_rms_mm = {} mm",
+                    st.jitter_rms_mm, st.drift_rms_mm, self.tracker.noise_rms_mm
+                ),
+            ));
+        }
         if let Some(igtl) = &self.igtl
             && igtl.port == 0
         {

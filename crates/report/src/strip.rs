@@ -1,6 +1,7 @@
 //! A strip plot: for each category one row of dots, one per value, in panels side by side that
 //! share the categories, each with an optional limit drawn as a red line (a fault campaign's
-//! stop latencies and true excursions per fault kind).
+//! stop latencies and true excursions per fault kind), and optional reference values per
+//! category drawn as red ticks (a study's distributions beside the paper's values).
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -16,6 +17,8 @@ pub struct Strip {
     pub y_label: String,
     pub values: Vec<Vec<f64>>,
     pub limit: Option<(f64, String)>,
+    /// Per category, a reference value (empty: none).
+    pub references: Vec<Option<f64>>,
 }
 
 /// Strips side by side over shared categories, one row per category.
@@ -42,6 +45,7 @@ impl StripPlot {
             .flatten()
             .copied()
             .chain(s.limit.as_ref().map(|l| l.0))
+            .chain(s.references.iter().flatten().copied())
             .filter(|v| v.is_finite())
             .fold(0.0, f64::max);
         if top > 0.0 { top * 1.1 } else { 1.0 }
@@ -85,6 +89,16 @@ impl StripPlot {
                     let dy = (i as f64 / count - 0.5) * 0.5;
                     Circle::new((*v, k as f64 + dy), 2, RGBColor(31, 119, 180).filled())
                 },
+            ))?;
+        }
+        for (k, r) in s.references.iter().enumerate() {
+            let Some(x) = r.filter(|x| x.is_finite()) else {
+                continue;
+            };
+            let y = k as f64;
+            chart.draw_series(LineSeries::new(
+                [(x, y - 0.4), (x, y + 0.4)],
+                RGBColor(214, 39, 40).stroke_width(3),
             ))?;
         }
         if let Some((x, label)) = &s.limit {
@@ -144,6 +158,7 @@ mod tests {
                 y_label: "cycles".into(),
                 values: vec![vec![0.0, 1.0], vec![f64::NAN, 2.0]],
                 limit: Some((2.0, "persistence + 1".into())),
+                references: vec![None, Some(1.5)],
             }],
             strip_width_px: 300,
         };

@@ -30,6 +30,15 @@ const CONTROL_SHARE: f64 = 0.9;
 /// campaign's clean runs measure the margin).
 const FOLLOWING_STEPS: f64 = 10.0;
 
+/// The patient-motion limit in the tracker's accuracy figures: a still patient's reference seen
+/// at two moments differs by the part of the tracker's error that wanders in time, up to about
+/// √2 times the accuracy, so a lower limit stops a patient who did not move (1.7 % of the
+/// simulated holes stopped at 0.5 mm, with the drift the simulator is fitted with).
+const PATIENT_MOTION_ACCURACIES: f64 = 3.0;
+
+/// The least patient-motion limit, mm.
+const PATIENT_MOTION_MIN_MM: f64 = 0.5;
+
 /// The supervisor's default limits (a `[safety]` section may tighten them).
 pub fn default_safety(cfg: &SystemConfig) -> SafetyLimits {
     let period_us = (1e6 / cfg.tracker.rate_hz) as i64;
@@ -40,7 +49,8 @@ pub fn default_safety(cfg: &SystemConfig) -> SafetyLimits {
         // three periods after its arrival (a marker missing from an arriving frame stops at once).
         marker_max_age_us: latency_us + 3 * period_us,
         tracker_silent_us: 3 * period_us,
-        patient_motion_mm: 0.5,
+        patient_motion_mm: (PATIENT_MOTION_ACCURACIES * cfg.tracker.noise_rms_mm)
+            .max(PATIENT_MOTION_MIN_MM),
         corridor_mm: 0.5,
         depth_margin_mm: 0.5,
         max_step_mm: cfg.robot.max_step_mm,

@@ -10,6 +10,13 @@
 //! | calibration | detent: the tip pivot's residual RMS and its poses; two-bit: the FLE of the same pointer touches | [`otodrill_algorithms::prediction::pivot_point_rms`], [`otodrill_algorithms::prediction::two_bit_tip_rms`] |
 //! | jitter | the static recording's per-axis variance (R of the fusion) | times the noise fraction of the steady-state Kalman estimate, [`otodrill_algorithms::prediction::kalman_noise_fraction`] |
 //! | control | optional: the loop's lateral tracking RMS from a dry run | across the trajectory only |
+//! | tracker | the tracker's specified accuracy (3-D RMS per marker, the system file's `tracker.noise_rms_mm`) and the bodies' marker geometries | the TRE of each body's markers at its point (Fitzpatrick, West and Maurer 1998, eq. 46): the drill's at its calibrated tip, the patient reference's at the target, the pointer's at its tip (the registration's touches); isotropic |
+//! | robot | the robot's specified repeatability | isotropic, 3-D RMS |
+//!
+//! The tracker term is the systematic one: a tracker's error is mostly a bias over its volume
+//! that no residual and no static recording shows (a static marker sees a constant error), so
+//! only the specification tells it. Without the site's hardware ([`Hardware`]) the prediction
+//! sees the jitter and the residuals alone, and holds for the spread of holes, not their mean.
 //!
 //! Not modelled: the robot's base calibration (the loop closes on the tracker, so the
 //! hand-eye error moves the encoders' propagation, not the tip's steady position), the
@@ -24,6 +31,11 @@ use otodrill_algorithms::kalman::FusionConfig;
 use otodrill_algorithms::kalman::noise::VALUE_RATIO;
 use otodrill_algorithms::prediction::{self as model, PredictionError, TargetError};
 use otodrill_algorithms::registration::fle_from_fre;
+
+use otodrill_algorithms::registration::predicted_tre_rms;
+use otodrill_formats::system::{SystemConfig, ToolRole};
+use otodrill_geometry::Transform;
+use otodrill_geometry::frames::{Img, Pat};
 
 use crate::setup::{DrillCalibration, SetupPlan, SetupResult};
 
@@ -110,6 +122,74 @@ pub struct Measured {
     pub jitter_var_mm2: Vector3<f64>,
     /// The loop's lateral (2-D RMS) tracking error measured in a dry run, if one was made.
     pub control_lateral_rms_mm: Option<f64>,
+    /// The site's hardware, for the systematic terms (none: jitter and residuals only).
+    pub hardware: Option<Hardware>,
+}
+
+/// What the site's system file says of its hardware: the tracker's specified accuracy with
+/// the bodies' marker geometries, and the robot's repeatability.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hardware {
+    /// 3-D RMS of one marker's error over the volume (the data sheet's accuracy), mm.
+    pub tracker_accuracy_rms_mm: f64,
+    /// The drill's markers and its calibrated tip, in the drill marker's frame.
+    pub drill_markers_mm: Vec<Point3<f64>>,
+    pub drill_tip_mm: Point3<f64>,
+    /// The patient reference's markers, and the registration into its frame.
+    pub patient_markers_mm: Vec<Point3<f64>>,
+    pub pat_t_img: Transform<Pat, Img>,
+    /// The pointer's markers and its tip, where the site registers with one.
+    pub pointer: Option<(Vec<Point3<f64>>, Point3<f64>)>,
+    /// The robot's repeatability, mm.
+    pub robot_repeatability_mm: f64,
+}
+
+fn points(v: &[[f64; 3]]) -> Vec<Point3<f64>> {
+    v.iter().map(|p| Point3::new(p[0], p[1], p[2])).collect()
+}
+
+impl Hardware {
+    /// From the system file and the set-up's results; `None` when a body's geometry is
+    /// missing (a tracker that gives no marker positions to the site).
+    pub fn of(cfg: &SystemConfig, result: &SetupResult) -> Option<Self> {
+        let geometry = |role| {
+            cfg.tool(role)
+                .map(|t| points(&t.markers_mm))
+                .filter(|m| m.len() >= 3)
+        };
+        let pointer = match (geometry(ToolRole::Pointer), &result.pointer) {
+            (Some(m), Some(tip)) => Some((m, Point3::from(tip.tip_mm))),
+            _ => None,
+        };
+        Some(Self {
+            tracker_accuracy_rms_mm: cfg.tracker.noise_rms_mm,
+            drill_markers_mm: geometry(ToolRole::Tool)?,
+            drill_tip_mm: Point3::from(result.drill.tool_t_tcp.translation_mm()),
+            patient_markers_mm: geometry(ToolRole::Patient)?,
+            pat_t_img: result.registration.matrix.inverse(),
+            pointer,
+            robot_repeatability_mm: cfg.robot.repeatability_mm,
+        })
+    }
+
+    /// The tracker's and the robot's covariances at `target_img`.
+    fn terms(&self, target_img: &Point3<f64>) -> Result<[Matrix3<f64>; 2], PredictionError> {
+        let acc = self.tracker_accuracy_rms_mm;
+        let tre = |m: &[Point3<f64>], p: &Point3<f64>| predicted_tre_rms(m, acc, p);
+        let mut power = tre(&self.drill_markers_mm, &self.drill_tip_mm)?.powi(2)
+            + tre(
+                &self.patient_markers_mm,
+                &self.pat_t_img.transform_point(target_img),
+            )?
+            .powi(2);
+        if let Some((m, tip)) = &self.pointer {
+            power += tre(m, tip)?.powi(2);
+        }
+        Ok([
+            model::isotropic_covariance(power.sqrt())?,
+            model::isotropic_covariance(self.robot_repeatability_mm)?,
+        ])
+    }
 }
 
 impl Measured {
@@ -129,6 +209,7 @@ impl Measured {
             calibration,
             jitter_var_mm2: fusion.translation.optical_var,
             control_lateral_rms_mm: None,
+            hardware: None,
         }
     }
 }
@@ -140,6 +221,8 @@ pub struct TermRms {
     pub calibration_mm: f64,
     pub jitter_mm: f64,
     pub control_mm: f64,
+    pub tracker_mm: f64,
+    pub robot_mm: f64,
 }
 
 /// The prediction for one planned trajectory, at its target.
@@ -149,13 +232,15 @@ pub struct TargetPrediction {
     pub terms: TermRms,
     /// The combined covariance, image axes, mm².
     pub covariance_mm2: Matrix3<f64>,
-    /// 3-D RMS and radii of the error's magnitude (50%, 95%, 99.9%).
+    /// 3-D RMS and radii of the error's magnitude (50%, 95%, 99%, 99.9%).
     pub rms_mm: f64,
     pub median_mm: f64,
     pub radius_95_mm: f64,
+    pub radius_99_mm: f64,
     pub radius_999_mm: f64,
     /// The same across the trajectory (2-D, Table 1's quantity).
     pub lateral_rms_mm: f64,
+    pub lateral_radius_99_mm: f64,
     pub lateral_radius_999_mm: f64,
 }
 
@@ -181,8 +266,10 @@ fn summarise(
         rms_mm: e.rms_mm(),
         median_mm: e.radius_mm(0.5)?,
         radius_95_mm: e.radius_mm(0.95)?,
+        radius_99_mm: e.radius_mm(0.99)?,
         radius_999_mm: e.radius_mm(CONFIDENCE)?,
         lateral_rms_mm: e.lateral_rms_mm(),
+        lateral_radius_99_mm: e.lateral_radius_mm(0.99)?,
         lateral_radius_999_mm: e.lateral_radius_mm(CONFIDENCE)?,
     })
 }
@@ -206,13 +293,19 @@ pub fn predict_targets(
             let direction = model::trajectory_direction(entry, target)?;
             let control =
                 model::lateral_covariance(m.control_lateral_rms_mm.unwrap_or(0.0), &direction)?;
-            let terms = [registration, calibration, jitter, control];
+            let [tracker, robot] = match &m.hardware {
+                Some(h) => h.terms(target)?,
+                None => [Matrix3::zeros(); 2],
+            };
+            let terms = [registration, calibration, jitter, control, tracker, robot];
             let rms = |c: &Matrix3<f64>| c.trace().max(0.0).sqrt();
             let t = TermRms {
                 registration_mm: rms(&registration),
                 calibration_mm: rms(&calibration),
                 jitter_mm: rms(&jitter),
                 control_mm: rms(&control),
+                tracker_mm: rms(&tracker),
+                robot_mm: rms(&robot),
             };
             summarise(&TargetError::new(&terms, entry, target)?, *target, t)
         })
@@ -281,7 +374,9 @@ mod tests {
                 + s.control_mm.powi(2);
             assert!((t.rms_mm.powi(2) - sum).abs() < 1e-12);
             assert!((s.control_mm - 0.05).abs() < 1e-12);
-            assert!(t.median_mm < t.radius_95_mm && t.radius_95_mm < t.radius_999_mm);
+            assert!(t.median_mm < t.radius_95_mm && t.radius_95_mm < t.radius_99_mm);
+            assert!(t.radius_99_mm < t.radius_999_mm);
+            assert!(t.lateral_radius_99_mm < t.lateral_radius_999_mm);
             assert!(t.lateral_radius_999_mm < t.radius_999_mm);
             // Between the isotropic radii of the smallest and the largest principal sigma.
             assert!(
@@ -296,6 +391,56 @@ mod tests {
         let expected =
             model::two_bit_tip_rms(fle, SHORT_BIT_MM, LONG_BIT_MM, DRILL_LENGTH_MM).unwrap();
         assert!((t.terms.calibration_mm - expected).abs() < 1e-12);
+    }
+
+    fn hardware(accuracy_mm: f64) -> Hardware {
+        let body = |s: f64| {
+            vec![
+                Point3::new(0.0, 0.0, 0.0),
+                Point3::new(0.0, 45.0 * s, 30.0),
+                Point3::new(0.0, 0.0, 95.0),
+                Point3::new(0.0, -55.0 * s, 40.0),
+            ]
+        };
+        Hardware {
+            tracker_accuracy_rms_mm: accuracy_mm,
+            drill_markers_mm: body(1.0),
+            drill_tip_mm: Point3::new(0.0, 0.0, -150.0),
+            patient_markers_mm: body(1.5),
+            pat_t_img: Transform::identity(),
+            pointer: Some((body(0.8), Point3::new(0.0, 0.0, -120.0))),
+            robot_repeatability_mm: 0.05,
+        }
+    }
+
+    #[test]
+    fn the_sites_hardware_adds_the_trackers_bias_and_the_robots_play() {
+        let base = Measured::new(0.2, pivot(0.1), &fusion(0.004));
+        let line = [(Point3::new(30.0, 20.0, 0.0), Point3::new(30.0, 20.0, -37.0))];
+        let without = predict_targets(&base, &spheres(), &line).unwrap()[0];
+        let with = |acc: f64| {
+            let m = Measured {
+                hardware: Some(hardware(acc)),
+                ..base.clone()
+            };
+            predict_targets(&m, &spheres(), &line).unwrap()[0]
+        };
+        let (a, b) = (with(0.25), with(0.5));
+        assert_eq!(without.terms.tracker_mm, 0.0);
+        // The tracker's term is the TRE of each body at its point, in power.
+        let h = hardware(0.25);
+        let tre = |m: &[Point3<f64>], p: &Point3<f64>| predicted_tre_rms(m, 0.25, p).unwrap();
+        let (pm, pt) = h.pointer.clone().unwrap();
+        let want = (tre(&h.drill_markers_mm, &h.drill_tip_mm).powi(2)
+            + tre(&h.patient_markers_mm, &line[0].1).powi(2)
+            + tre(&pm, &pt).powi(2))
+        .sqrt();
+        assert!((a.terms.tracker_mm - want).abs() < 1e-12);
+        assert!((a.terms.robot_mm - 0.05).abs() < 1e-12);
+        // Twice the specified accuracy, twice the term; the radius grows with it.
+        assert!((b.terms.tracker_mm / a.terms.tracker_mm - 2.0).abs() < 1e-9);
+        assert!(without.radius_99_mm < a.radius_99_mm && a.radius_99_mm < b.radius_99_mm);
+        assert!(without.lateral_radius_99_mm < a.lateral_radius_99_mm);
     }
 
     #[test]

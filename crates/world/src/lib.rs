@@ -6,8 +6,9 @@
 //! (sec. 5.2), in integer-microsecond virtual time. Every error source draws from its own seeded
 //! stream ([`streams`]), so one seed gives a bit-identical run and switching one source off does
 //! not change the others. Parameters come from data sheets, the literature and the paper (each
-//! number's source is in the system files' comments and `docs/system-files.md`), never tuned to
-//! flatter a result.
+//! number's source is in the system files' comments and `docs/system-files.md`). A magnitude no
+//! source gives is chosen within its cited range by `otodrill study fit` against the paper's
+//! lateral experiment, and checked on its absolute one (`docs/simulator.md`).
 
 pub mod assistant;
 pub mod bias;
@@ -16,6 +17,7 @@ pub mod cmm;
 pub mod ct;
 pub mod drill;
 pub mod kinematics;
+pub mod marker_error;
 pub mod patient;
 pub mod phantom;
 pub mod robot;

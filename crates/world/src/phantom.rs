@@ -122,12 +122,21 @@ impl Block {
         (0.0..=lx).contains(&p.x) && (0.0..=ly).contains(&p.y) && (-lz..=0.0).contains(&p.z)
     }
 
-    /// The sphere positions as measured by calliper at `resolution_mm` (0.01 mm in sec. 6.1):
-    /// the image-space coordinates of the lateral experiment.
-    pub fn measured_spheres(&self, resolution_mm: f64) -> Vec<Point3<f64>> {
+    /// The sphere positions as measured by calliper, each coordinate off by a Gaussian error of
+    /// sd `error_mm` and read at `resolution_mm` (0.01 mm in sec. 6.1): the image-space
+    /// coordinates of the lateral experiment.
+    pub fn measured_spheres(
+        &self,
+        resolution_mm: f64,
+        error_mm: f64,
+        rng: &mut rand_chacha::ChaCha8Rng,
+    ) -> Vec<Point3<f64>> {
         self.spheres
             .iter()
-            .map(|p| p.map(|v| (v / resolution_mm).round() * resolution_mm))
+            .map(|p| {
+                (p + crate::streams::gauss3(rng, error_mm))
+                    .map(|v| (v / resolution_mm).round() * resolution_mm)
+            })
             .collect()
     }
 }
@@ -199,10 +208,22 @@ mod tests {
 
     #[test]
     fn calliper_rounds_to_its_resolution() {
-        let m = lateral_block().measured_spheres(0.01);
+        let mut rng = rand::SeedableRng::seed_from_u64(1);
+        let b = lateral_block();
+        let m = b.measured_spheres(0.01, 0.015, &mut rng);
         assert!(m.iter().all(|p| {
             p.iter()
                 .all(|v| ((v * 100.0) - (v * 100.0).round()).abs() < 1e-9)
         }));
+        // Off by the calliper's error, not more than a few of its sds.
+        let off: Vec<f64> = m
+            .iter()
+            .zip(&b.spheres)
+            .map(|(m, t)| (m - t).norm())
+            .collect();
+        assert!(
+            off.iter().any(|d| *d > 0.005) && off.iter().all(|d| *d < 0.1),
+            "{off:?}"
+        );
     }
 }

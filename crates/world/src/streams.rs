@@ -33,6 +33,12 @@ pub enum Source {
     TrackerBias,
     /// The simulated assistant's seating errors ([`crate::assistant`]).
     Assistant,
+    /// The tracker's temporally correlated marker drift ([`crate::marker_error`]).
+    TrackerDrift,
+    /// The calliper's error on the lateral block's sphere positions.
+    Calliper,
+    /// The coordinate measuring machine's probing error.
+    Cmm,
 }
 
 /// The streams of one run.

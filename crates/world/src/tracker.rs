@@ -15,8 +15,8 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Exp};
 
-use crate::bias::BiasField;
 use crate::clock::{Periodic, TimeUs};
+use crate::marker_error::{MarkerErrorParams, MarkerErrors};
 use crate::streams::{Source, Streams, gauss3};
 
 /// Where the tracker can measure, in camera coordinates (mm).
@@ -60,13 +60,9 @@ pub struct TrackerParams {
     pub latency_us: i64,
     /// Uniform jitter added to the latency, ± µs.
     pub latency_jitter_us: i64,
-    /// RMS 3-D error of one marker's position, mm: the tracker's accuracy figure. Of it,
-    /// `marker_jitter_rms_mm` is white frame-to-frame jitter and the rest a smooth bias field
-    /// over the volume ([`crate::bias`]), so the two add in power to the accuracy.
-    pub marker_noise_rms_mm: f64,
-    pub marker_jitter_rms_mm: f64,
-    /// Over how far the bias field changes, mm.
-    pub bias_length_scale_mm: f64,
+    /// How each marker's position errs ([`crate::marker_error`]): white jitter, correlated
+    /// drift and a bias over the volume that add in power to the accuracy figure.
+    pub error: MarkerErrorParams,
     pub volume: MeasurementVolume,
     /// Probability that a whole frame is lost.
     pub drop_probability: f64,
@@ -94,7 +90,8 @@ pub struct SimTracker {
     /// Pairs of bodies whose ids are swapped in the frames captured in a window.
     swapped: Vec<(usize, usize, TimeUs, TimeUs)>,
     noise: ChaCha8Rng,
-    bias: BiasField,
+    errors: MarkerErrors,
+    drift: ChaCha8Rng,
     occlusion: ChaCha8Rng,
     drops: ChaCha8Rng,
     jitter: ChaCha8Rng,
@@ -103,17 +100,16 @@ pub struct SimTracker {
 impl SimTracker {
     pub fn new(params: TrackerParams, bodies: Vec<Body>, streams: &Streams) -> Self {
         let n = bodies.len();
-        let jitter = params.marker_jitter_rms_mm.min(params.marker_noise_rms_mm);
-        let bias_rms_3d = (params.marker_noise_rms_mm.powi(2) - jitter.powi(2))
-            .max(0.0)
-            .sqrt();
-        let bias = BiasField::new(
-            bias_rms_3d / 3f64.sqrt(),
-            params.bias_length_scale_mm,
+        let mut drift = streams.stream(Source::TrackerDrift);
+        let errors = MarkerErrors::new(
+            params.error,
+            params.period_us as f64 * 1e-6,
             &mut streams.stream(Source::TrackerBias),
+            &mut drift,
         );
         Self {
-            bias,
+            errors,
+            drift,
             clock: Periodic::new(params.period_us, 0),
             params,
             bodies,
@@ -196,6 +192,7 @@ impl SimTracker {
             0
         };
         let received_at = TimeUs(at.0 + self.params.latency_us + jitter);
+        self.errors.step(&mut self.drift);
         let mut markers = (0..self.bodies.len())
             .map(|i| {
                 let (pose, quality) = self.measure(i, at, truth);
@@ -254,11 +251,7 @@ impl SimTracker {
         let occluded = self.occluded(i, at);
         // Every marker's jitter is drawn every frame, seen or not, so that one body's visibility
         // (an occlusion, the volume, a tool put away) never shifts the noise of the others.
-        let sigma = self
-            .params
-            .marker_jitter_rms_mm
-            .min(self.params.marker_noise_rms_mm)
-            / 3f64.sqrt();
+        let sigma = self.errors.jitter_sigma_mm();
         let rng = &mut self.noise;
         let jitter: Vec<Vector3<f64>> = self.bodies[i]
             .markers_mm
@@ -276,11 +269,11 @@ impl SimTracker {
         if !seen.iter().all(|p| self.params.volume.contains(p)) {
             return (Err(Status::OutOfVolume), None);
         }
-        let bias = &self.bias;
+        let errors = &self.errors;
         let noisy: Vec<Point3<f64>> = seen
             .iter()
-            .zip(&jitter)
-            .map(|(p, j)| p + bias.at(p) + j)
+            .zip(jitter)
+            .map(|(p, j)| p + errors.error(p, j))
             .collect();
         match register::<Cam, Marker>(&noisy, &body.markers_mm, None) {
             Ok(fit) => (Ok(fit.fixed_t_moving), Some(fit.fre_rms_mm)),

@@ -15,6 +15,7 @@ use crate::assistant::Assistant;
 use crate::clock::{Periodic, TimeUs};
 use crate::drill::{CutRecord, Spindle, WORKING_LENGTH_MM};
 use crate::kinematics::{Chain, KinematicErrors, KinematicsError, kr3, perturbed, rv3s};
+use crate::marker_error::MarkerErrorParams;
 use crate::patient::{Patient, PatientParams};
 use crate::phantom::Block;
 use crate::robot::{RobotParams, SimRobot};
@@ -174,9 +175,15 @@ fn tracker_params(cfg: &SystemConfig) -> TrackerParams {
         period_us: (1e6 / t.rate_hz).round() as i64,
         latency_us: (t.latency_ms * 1e3).round() as i64,
         latency_jitter_us: (s.latency_jitter_ms * 1e3).round() as i64,
-        marker_noise_rms_mm: t.noise_rms_mm,
-        marker_jitter_rms_mm: s.jitter_rms_mm,
-        bias_length_scale_mm: s.bias_length_scale_mm,
+        error: MarkerErrorParams {
+            accuracy_rms_mm: t.noise_rms_mm,
+            jitter_rms_mm: s.jitter_rms_mm,
+            drift_rms_mm: s.drift_rms_mm,
+            drift_time_constant_s: s.drift_time_constant_s,
+            bias_length_scale_mm: s.bias_length_scale_mm,
+            depth_ratio: s.depth_ratio,
+            reference_distance_mm: s.reference_distance_mm,
+        },
         volume,
         drop_probability: s.drop_probability,
         occlusion_rate_per_s: s.occlusion_per_s,

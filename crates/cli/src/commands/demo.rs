@@ -11,6 +11,7 @@ use anyhow::Context;
 use otodrill_experiments::lateral::{Pipeline, RunOptions, Wire};
 use otodrill_formats::system::SystemConfig;
 
+use super::demo_rank::within_study;
 use super::demo_report::{markdown, prediction_markdown, report_json, table, write_json};
 use super::demo_runs::{Runs, fusion_figures, label, run_systems};
 use super::demo_studies::{budget, compare};
@@ -91,9 +92,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         out: args.out.clone(),
     };
     let rows = run_systems(&systems, &runs, &opts, Some(&args.out))?;
-    let report = report_json(&rows, args.seed, label(pipeline));
+    let mut report = report_json(&rows, args.seed, label(pipeline));
+    let within = within_study(&rows, label(pipeline));
+    if let Some(w) = &within {
+        report["within_study"] = w.clone();
+    }
     write_json(&args.out.join("report.json"), &report)?;
     let mut md = markdown(&rows, args.seed, label(pipeline));
+    if let Some(w) = &within {
+        md.push_str(&super::demo_rank::markdown(w));
+    }
     md.push_str(&prediction_markdown(&rows));
     md.push_str(&fusion_figures(&systems, args.seed, &args.out)?);
     if args.compare {

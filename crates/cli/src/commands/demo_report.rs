@@ -6,24 +6,12 @@ use std::fs;
 use std::path::Path;
 
 use anyhow::Context;
-use otodrill_algorithms::stats::PAPER_TABLE_1;
+use otodrill_experiments::study::summary::{PAPER_AXIS_ERROR_MM, PAPER_TARGET_ERROR_MM, paper_row};
 use otodrill_session::prediction::TargetPrediction;
 use serde_json::{Value, json};
 
 use super::demo_runs::{SystemRows, title};
 use super::stats::stats_json;
-
-/// The paper's absolute results (sec. 6.4): target error and axis error at the target, mm.
-const PAPER_ABSOLUTE: [(f64, f64); 2] = [(0.62, 0.25), (0.56, 0.27)];
-
-fn paper_row(system: &str, face: &str) -> Option<&'static otodrill_algorithms::stats::PaperRow> {
-    let label = format!(
-        "{}{}, {face} side",
-        system[..1].to_uppercase(),
-        &system[1..]
-    );
-    PAPER_TABLE_1.iter().find(|r| r.experiment == label)
-}
 
 pub(super) fn table(rows: &[SystemRows]) -> String {
     let mut md = String::from(
@@ -104,7 +92,7 @@ pub(super) fn markdown(rows: &[SystemRows], seed: u64, pipeline: &str) -> String
     );
     md.push_str(&table(rows));
     md.push_str("\nThe \"99.9% radius\" is the paper's convention (3.29 x the major-axis sd); report.json also gives the true 2-D ellipse (3.717 sd).\n\n");
-    md.push_str("Why ours differ from the paper's: the simulated error sources come from data sheets (tracker accuracy as a smooth bias field plus jitter, robot build errors and repeatability, pointer seating), not from the paper's results, and the phantoms' hole-to-hole effects (plaster and filler, drill bending) are not modelled; so the spread is smaller and the mean is the tracker's bias at the block, carried through registration and calibration. `--budget` attributes the error to its sources.\n\n");
+    md.push_str("Why ours differ from the paper's: one seed is one draw, as the paper's table is. The simulated error sources come from data sheets (the tracker's accuracy as jitter, a drift that wanders in time and a bias over the volume; robot build errors and repeatability; pointer seating; calliper and CMM), and the one magnitude no source gives, the tracker's drift, is fitted to Table 1 over 20 seeds (`otodrill study fit`, docs/simulator.md). Where this seed falls among those 20 is below. `--budget` attributes the error to its sources.\n\n");
     for r in rows {
         if let Some(a) = &r.absolute {
             let _ = writeln!(
@@ -115,7 +103,10 @@ pub(super) fn markdown(rows: &[SystemRows], seed: u64, pipeline: &str) -> String
             let _ = writeln!(
                 md,
                 "| paper (n = 6) | {:.2} ± {:.2} | {:.2} ± {:.2} |",
-                PAPER_ABSOLUTE[0].0, PAPER_ABSOLUTE[0].1, PAPER_ABSOLUTE[1].0, PAPER_ABSOLUTE[1].1
+                PAPER_TARGET_ERROR_MM[0],
+                PAPER_TARGET_ERROR_MM[1],
+                PAPER_AXIS_ERROR_MM[0],
+                PAPER_AXIS_ERROR_MM[1]
             );
             let _ = writeln!(
                 md,
@@ -187,18 +178,23 @@ fn face_prediction(predicted: &[TargetPrediction], measured: &[[f64; 2]]) -> Val
         v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
     };
     let size: Vec<f64> = measured.iter().map(|d| d[0].hypot(d[1])).collect();
-    let inside = predicted
-        .iter()
-        .zip(&size)
-        .filter(|(p, s)| **s <= p.lateral_radius_999_mm)
-        .count();
+    let inside = |r: fn(&TargetPrediction) -> f64| {
+        let n = predicted
+            .iter()
+            .zip(&size)
+            .filter(|(p, s)| **s <= r(p))
+            .count();
+        n as f64 / size.len().max(1) as f64
+    };
     let rms = (size.iter().map(|s| s * s).sum::<f64>() / size.len().max(1) as f64).sqrt();
     json!({
         "predicted_lateral_rms_mm": median(predicted.iter().map(|p| p.lateral_rms_mm).collect()),
+        "predicted_lateral_radius_99_mm": median(predicted.iter().map(|p| p.lateral_radius_99_mm).collect()),
         "predicted_lateral_radius_999_mm": median(predicted.iter().map(|p| p.lateral_radius_999_mm).collect()),
         "measured_rms_mm": rms,
         "measured_max_mm": size.iter().copied().fold(0.0, f64::max),
-        "inside_predicted_radius": inside as f64 / size.len().max(1) as f64,
+        "inside_predicted_radius": inside(|p| p.lateral_radius_999_mm),
+        "inside_predicted_radius_99": inside(|p| p.lateral_radius_99_mm),
     })
 }
 
@@ -225,11 +221,14 @@ pub(super) fn prediction_json(r: &SystemRows) -> Value {
                 json!({
                     "name": t.label,
                     "predicted_rms_mm": p.rms_mm,
+                    "predicted_radius_99_mm": p.radius_99_mm,
                     "predicted_radius_999_mm": p.radius_999_mm,
                     "terms_rms_mm": {
                         "registration": p.terms.registration_mm,
                         "calibration": p.terms.calibration_mm,
                         "jitter": p.terms.jitter_mm,
+                        "tracker": p.terms.tracker_mm,
+                        "robot": p.terms.robot_mm,
                     },
                     "measured_target_error_mm": measured,
                 })
@@ -243,7 +242,7 @@ pub(super) fn prediction_json(r: &SystemRows) -> Value {
 /// The markdown of the predictions of all systems.
 pub(super) fn prediction_markdown(rows: &[SystemRows]) -> String {
     let mut md = String::from(
-        "## Prediction before drilling (beyond the paper)\n\nBefore any hole, from what the workstation itself measured (the FLE implied by the registration's FRE, the tracker jitter of its static recording, the calibration's residuals; never the simulator's settings): the error expected at each planned point, next to what was then measured. Lateral: median over the holes of the predicted lateral RMS and 99.9% radius at the face; measured RMS and largest deviation; share of holes inside their own predicted radius. The prediction is zero-mean: a run's shared offset (its registration and calibration are drawn once) shows as measured holes clustered off centre.\n\n| system, face | predicted RMS | predicted 99.9% radius | measured RMS | measured max | inside |\n|---|---|---|---|---|---|\n",
+        "## Prediction before drilling (beyond the paper)\n\nBefore any hole, from what the workstation itself measured (the FLE implied by the registration's FRE, the tracker jitter of its static recording, the calibration's residuals) and what the site's system file says of its hardware (the tracker's specified accuracy at each body's markers, the robot's repeatability; never the simulator's settings): the error expected at each planned point, next to what was then measured. Lateral: median over the holes of the predicted lateral RMS and 99.9% radius at the face; measured RMS and largest deviation; share of holes inside their own predicted radius. The prediction is zero-mean: a run's shared offset (its registration and calibration are drawn once, the tracker's bias is the same for all holes) shows as measured holes clustered off centre; the tracker's term covers it.\n\n| system, face | predicted RMS | predicted 99.9% radius | measured RMS | measured max | inside |\n|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let p = prediction_json(r);

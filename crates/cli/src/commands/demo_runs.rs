@@ -37,12 +37,7 @@ pub(super) struct SystemRows {
     pub(super) absolute: Option<AbsoluteResult>,
 }
 
-/// "hannover" as a title: "Hannover".
-pub(super) fn title(name: &str) -> String {
-    let mut c = name.chars();
-    c.next()
-        .map_or(String::new(), |f| f.to_uppercase().chain(c).collect())
-}
+pub(super) use otodrill_experiments::study::summary::title;
 
 fn figure(title: &str, d: &[[f64; 2]], st: &DeviationStats, stem: &Path) -> anyhow::Result<()> {
     let angle = st.major_axis_deg.to_radians();

@@ -186,7 +186,7 @@ pub(super) fn budget(
     rows: &[SystemRows],
 ) -> anyhow::Result<String> {
     let mut md = format!(
-        "## Error budget (`--budget`, pipeline `{}`)\n\nThe lateral experiment rerun with one error source switched off in the simulation (the tracker without noise or bias; the robot without kinematic errors or play; the true drill tip and robot base instead of calibrating them; the phantom's true pose instead of registering it), then with all off. Mean + radius (paper's), mm; the change is against all sources on.\n\n| system | sources off | top | bottom | bottom change |\n|---|---|---|---|---|\n",
+        "## Error budget (`--budget`, pipeline `{}`)\n\nThe lateral experiment rerun with one error source switched off in the simulation (each of the tracker's three parts alone, the others as they were: its white jitter, its slow drift, its bias over the volume; the robot without kinematic errors or play; the true drill tip and robot base instead of calibrating them; the phantom's true pose instead of registering it; the calliper and the CMM without error), then with all off. Mean + radius (paper's), mm; the change is against all sources on.\n\n| system | sources off | top | bottom | bottom change |\n|---|---|---|---|---|\n",
         label(opts.pipeline)
     );
     let mut out = serde_json::Map::new();
@@ -214,7 +214,7 @@ pub(super) fn budget(
             let st = lateral_stats(&c, runs, &o, &format!("without {key}"))?;
             let name = match sources.as_slice() {
                 [s] => s.name(),
-                _ => "all four (control alone)",
+                _ => "all (control alone)",
             };
             let (t, b) = (
                 st[0].mean_plus_radius_paper_mm,

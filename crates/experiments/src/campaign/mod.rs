@@ -14,7 +14,6 @@ pub mod plot;
 pub mod session;
 
 use std::collections::BTreeMap;
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use otodrill_devices::TimeUs;
@@ -242,34 +241,14 @@ pub fn run_campaign(
     };
     let all = groups(o);
     let total = o.runs + o.clean_runs;
-    let (next, done) = (AtomicUsize::new(0), AtomicUsize::new(0));
+    let done = AtomicUsize::new(0);
     let tick = || progress(done.fetch_add(1, Ordering::Relaxed) + 1, total);
-    let results: Mutex<Vec<(usize, GroupResult)>> = Mutex::new(Vec::new());
-    std::thread::scope(|s| {
-        for _ in 0..o.jobs.min(all.len()) {
-            s.spawn(|| {
-                loop {
-                    let g = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(members) = all.get(g) else { break };
-                    let r = run_group(cfg, o, &limits, g, members, &tick);
-                    let failed = r.is_err();
-                    results
-                        .lock()
-                        .unwrap_or_else(|e| e.into_inner())
-                        .push((g, r));
-                    if failed {
-                        next.store(all.len(), Ordering::Relaxed);
-                    }
-                }
-            });
-        }
-    });
-    let mut results = results.into_inner().unwrap_or_else(|e| e.into_inner());
-    results.sort_by_key(|(g, _)| *g);
-    let mut judged = Vec::new();
-    for (_, r) in results {
-        judged.extend(r?);
-    }
+    let judged: Vec<Judged> = crate::parallel::map(&all, o.jobs, |g, members| {
+        run_group(cfg, o, &limits, g, members, &tick)
+    })?
+    .into_iter()
+    .flatten()
+    .collect();
     let mut report = summarise(o, &judged);
     report.wall_s = started.elapsed().as_secs_f64();
     Ok(report)

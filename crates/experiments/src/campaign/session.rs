@@ -230,7 +230,7 @@ pub fn run_once(
     let shared = SharedWorld::new(World::from_system(cfg, seed)?);
     let block = lateral_block_from(&cfg.sim.phantoms.lateral);
     shared.lock().mount(block.clone());
-    let img = block.measured_spheres(cfg.sim.phantoms.lateral.calliper_resolution_mm);
+    let img = crate::lateral::calliper_spheres(cfg, &block, seed);
     let (entry, target) = (block.channels[10].entry, block.channels[10].target);
     let inner = open_link(cfg, &shared, Wire::Loopback)?;
     let schedule = Schedule::timed(shared.clone(), inner.faults().clone(), faults);

@@ -22,9 +22,15 @@ fn params() -> TrackerParams {
         period_us: 40_000,
         latency_us: 40_000,
         latency_jitter_us: 0,
-        marker_noise_rms_mm: 0.25,
-        marker_jitter_rms_mm: 0.25,
-        bias_length_scale_mm: 300.0,
+        error: MarkerErrorParams {
+            accuracy_rms_mm: 0.25,
+            jitter_rms_mm: 0.25,
+            drift_rms_mm: 0.0,
+            drift_time_constant_s: 10.0,
+            bias_length_scale_mm: 300.0,
+            depth_ratio: 1.0,
+            reference_distance_mm: 0.0,
+        },
         volume: MeasurementVolume::Pyramid {
             near_mm: 950.0,
             far_mm: 2400.0,
@@ -187,7 +193,7 @@ fn one_seed_one_stream_of_frames() {
 #[test]
 fn accuracy_splits_into_a_constant_bias_and_a_small_jitter() {
     let mut p = params();
-    p.marker_jitter_rms_mm = 0.09;
+    p.error.jitter_rms_mm = 0.09;
     let truth = pose_at(1500.0);
     let tip = Point3::new(0.0, 150.0, -60.0);
     let poses = valid_poses(&run(p, 10, 40, truth));
