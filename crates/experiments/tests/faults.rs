@@ -17,14 +17,20 @@ fn faults_stop_the_drilling(system: &str, at_s: f64, frame_cycles: u64, max_erro
         ("tracker-silent@30", "tracker-silent", 1),
         ("robot-garbage@30", "malformed", 1),
         ("nan-pose@30", "malformed", 1),
-        // Frame-counted persistence: 3 frames of 40 ms.
-        ("patient-jump:2@30", "patient-motion", frame_cycles),
+        // Frame-counted persistence: 3 frames of 40 ms. The jump moves the bone across the
+        // channel too, so the corridor (0.5 mm) may see it before patient motion (three times
+        // the tracker's accuracy) does; either stops it in time.
+        ("patient-jump:2@30", "patient-motion|corridor", frame_cycles),
     ];
     for (fault, reason, within) in cases {
         let f = [Injection::parse(&fault.replace("@30", &format!("@{at_s}"))).unwrap()];
         let r = run_with_faults(&cfg, 3, None, &f, Wire::Loopback, None).unwrap();
         assert_eq!(r.final_state, State::Fault, "{system} {fault}: {r:?}");
-        assert_eq!(r.stopped_by, Some(reason), "{fault}");
+        let by = r.stopped_by.unwrap_or("none");
+        assert!(
+            reason.split('|').any(|x| x == by),
+            "{fault}: stopped by {by}"
+        );
         let n = r
             .cycles_fault_to_stop
             .expect("cycles from evidence to stop");

@@ -184,8 +184,8 @@ pub enum VolumeShape {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SimTrackerConfig {
-    /// Frame-to-frame jitter of one marker, 3-D RMS; the rest of `tracker.noise_rms_mm` is a
-    /// smooth bias over the volume.
+    /// Frame-to-frame jitter of one marker, 3-D RMS; the rest of `tracker.noise_rms_mm` is the
+    /// drift and a smooth bias over the volume.
     pub jitter_rms_mm: f64,
     /// Over how far the bias changes.
     pub bias_length_scale_mm: f64,
