@@ -728,10 +728,13 @@ fn the_demo_compares_pipelines_and_budgets_the_error() {
     let budget = &json("budget.json")["systems"]["hannover"];
     for case in [
         "none",
-        "tracker",
+        "tracker-jitter",
+        "tracker-drift",
+        "tracker-bias",
         "robot",
         "calibration",
         "registration",
+        "measurement",
         "all",
     ] {
         assert!(

@@ -460,6 +460,19 @@ mod tests {
     }
 
     #[test]
+    fn a_drift_the_trackers_accuracy_cannot_hold_is_refused() {
+        let mut cfg = crate::system::SystemConfig::load("vanderbilt").unwrap();
+        assert!(cfg.validate().is_ok());
+        // 0.25 mm of accuracy leave √(0.25² − 0.09²) = 0.233 mm beside the jitter.
+        cfg.sim.tracker.drift_rms_mm = 0.24;
+        assert_eq!(cfg.validate().unwrap_err().key, "sim.tracker.drift_rms_mm");
+        cfg.sim.tracker.drift_rms_mm = 0.23;
+        assert!(cfg.validate().is_ok());
+        cfg.sim.tracker.depth_ratio = 0.0;
+        assert_eq!(cfg.validate().unwrap_err().key, "sim.tracker.depth_ratio");
+    }
+
+    #[test]
     fn defaults_are_valid_and_a_section_may_be_partial() {
         assert!(SimConfig::default().validate().is_ok());
         let s: SimConfig = toml::from_str("[tracker]\nocclusion_per_s = 0.2\n").unwrap();
