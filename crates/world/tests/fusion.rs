@@ -33,7 +33,10 @@ struct Rig {
 
 impl Rig {
     fn new(system: &str, seed: u64) -> Self {
-        let cfg = SystemConfig::from_embedded(system).unwrap().unwrap();
+        let mut cfg = SystemConfig::from_embedded(system).unwrap().unwrap();
+        // The tracker's drift is an error that wanders over seconds: no filter of the motion
+        // removes it, and it would hide the lag these tests compare (it is measured elsewhere).
+        cfg.sim.tracker.drift_rms_mm = 0.0;
         Self {
             world: World::from_system(&cfg, seed).unwrap(),
             rob: MarkerId("robot-base".into()),
