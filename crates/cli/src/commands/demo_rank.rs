@@ -4,6 +4,7 @@
 
 use std::fmt::Write as _;
 
+use otodrill_experiments::study::summary::rank_among;
 use serde_json::{Value, json};
 
 use super::demo_runs::{SystemRows, title};
@@ -20,10 +21,9 @@ fn rank(d: &Value, x: f64) -> Value {
         .as_array()
         .map(|v| v.iter().filter_map(Value::as_f64).collect())
         .unwrap_or_default();
-    let below = values.iter().filter(|v| **v <= x).count();
     json!({
         "value": x,
-        "rank": below as f64 / values.len().max(1) as f64,
+        "rank": rank_among(&values, x),
         "median": d["median"], "p10": d["p10"], "p90": d["p90"],
     })
 }

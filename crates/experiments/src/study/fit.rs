@@ -14,8 +14,8 @@ use std::collections::BTreeMap;
 use otodrill_formats::system::SystemConfig;
 use serde::Serialize;
 
-use super::summary::{FACES, paper_row, quantile};
-use super::{Outcome, StudyError, StudyOptions, run_study};
+use super::summary::{FACES, Ours, paper_row, quantile};
+use super::{StudyError, StudyOptions, run_study};
 use crate::lateral::Pipeline;
 
 /// The tolerances of the fit's targets, relative.
@@ -127,17 +127,7 @@ fn evaluate(
             let mut faces = BTreeMap::new();
             let mut objective = 0.0;
             for (f, face) in FACES.iter().enumerate() {
-                let col = |g: fn(&otodrill_algorithms::stats::DeviationStats) -> f64| {
-                    let v: Vec<f64> = runs
-                        .runs
-                        .iter()
-                        .filter_map(|(j, out)| match out {
-                            Outcome::Lateral(l) if j.system == s => Some(g(&l.face(f).stats)),
-                            _ => None,
-                        })
-                        .collect();
-                    quantile(&v, 0.5)
-                };
+                let col = |g: Ours| quantile(&runs.column(s, 0, f, g), 0.5);
                 let Some(row) = paper_row(&cfgs[s].name, face) else {
                     continue;
                 };
@@ -190,29 +180,22 @@ pub fn run_fit(
         .map(|c| free_magnitudes(c)[0].clone())
         .collect();
     let per_candidate = (o.seeds.end() - o.seeds.start() + 1) as usize * systems.len();
-    let candidates = o.grid.max(2) + o.refine;
-    let base = |k: usize| {
-        move |d: usize, _: usize| progress(k * per_candidate + d, candidates * per_candidate)
-    };
-    let mut all: Vec<Vec<Evaluation>> = vec![Vec::new(); systems.len()];
     let n = o.grid.max(2);
-    for k in 0..n {
-        let values: Vec<f64> = free
-            .iter()
-            .map(|f| f.range[0] + (f.range[1] - f.range[0]) * k as f64 / (n - 1) as f64)
-            .collect();
-        for (s, e) in evaluate(systems, &values, o, &base(k))?
-            .into_iter()
-            .enumerate()
-        {
-            all[s].push(e);
-        }
-    }
-    for r in 0..o.refine {
-        // For each system: the best so far and its nearest neighbours bracket the minimum; the
-        // next candidate goes into the larger side of that bracket.
-        let values: Vec<f64> = all.iter().map(|e| next_candidate(e)).collect();
-        for (s, e) in evaluate(systems, &values, o, &base(n + r))?
+    let candidates = n + o.refine;
+    let mut all: Vec<Vec<Evaluation>> = vec![Vec::new(); systems.len()];
+    for k in 0..candidates {
+        // The grid over each range first; then, for each system, the best so far and its
+        // nearest neighbours bracket the minimum, and the next candidate goes into the larger
+        // side of that bracket.
+        let values: Vec<f64> = match k < n {
+            true => free
+                .iter()
+                .map(|f| f.range[0] + (f.range[1] - f.range[0]) * k as f64 / (n - 1) as f64)
+                .collect(),
+            false => all.iter().map(|e| next_candidate(e)).collect(),
+        };
+        let step = |d: usize, _: usize| progress(k * per_candidate + d, candidates * per_candidate);
+        for (s, e) in evaluate(systems, &values, o, &step)?
             .into_iter()
             .enumerate()
         {

@@ -99,9 +99,14 @@ impl Distribution {
 
     /// The share of the values at or below `x`: where one run falls in the distribution.
     pub fn rank_of(&self, x: f64) -> f64 {
-        let n = self.values.len().max(1) as f64;
-        self.values.iter().filter(|v| **v <= x).count() as f64 / n
+        rank_among(&self.values, x)
     }
+}
+
+/// The share of `values` at or below `x` (0 when there are none).
+pub fn rank_among(values: &[f64], x: f64) -> f64 {
+    let n = values.len().max(1) as f64;
+    values.iter().filter(|v| **v <= x).count() as f64 / n
 }
 
 /// One face of one system: the paper's row and each pipeline's distributions.
@@ -200,8 +205,9 @@ impl StudyRuns {
         })
     }
 
-    /// One column's values over the seeds, of `system`'s `face` under `pipeline`.
-    fn column(
+    /// One column's values over the seeds, of `system`'s `face` (0 top, 1 bottom) under
+    /// `pipeline` (indices into the study's systems and pipelines).
+    pub fn column(
         &self,
         system: usize,
         pipeline: usize,
