@@ -8,7 +8,8 @@
 //! `space directions`, `space origin`, `space units` (mm, m, um), `spacings` (used only
 //! without `space directions`, then with LPS axes), `data file` (a single file, relative to
 //! the header), `line skip`, `byte skip` (-1 = the data is the end of the file, raw only).
-//! Key/value pairs (`key:=value`) and comments are ignored. The affine is converted to LPS.
+//! Comments are ignored; key/value pairs (`key:=value`, where 3D Slicer's segmentations name
+//! their segments) are read by [`read_key_values`]. The affine is converted to LPS.
 //!
 //! Write: `NRRD0004`, `type: float`, `space: left-posterior-superior`, `space directions`,
 //! `space origin`, `kinds: domain domain domain`, `endian: little`; `.nrrd` gzip-encoded and
@@ -86,6 +87,22 @@ pub fn read_nrrd(path: &Path) -> Result<Volume, ImagingError> {
         }
     };
     Volume::new(dims, voxels, lps).map_err(|e| format_err(path, e.to_string()))
+}
+
+/// The header's key/value pairs (`key:=value`), in their order, keys as written: 3D Slicer's
+/// `.seg.nrrd` names its segments this way (`Segment0_Name:=Facial nerve`).
+pub fn read_key_values(path: &Path) -> Result<Vec<(String, String)>, ImagingError> {
+    let (file, _) = gz::open_file(path)?;
+    let mut file = std::io::BufReader::new(file);
+    let bytes = gz::read_prefix(&mut file, MAX_HEADER, path)?;
+    let (_, end) = parse_header(&bytes, path)?;
+    Ok(String::from_utf8_lossy(&bytes[..end])
+        .lines()
+        .skip(1)
+        .filter(|l| !l.starts_with('#'))
+        .filter_map(|l| l.split_once(":="))
+        .map(|(k, v)| (k.trim().to_string(), v.trim().to_string()))
+        .collect())
 }
 
 /// The longest header read (1 MiB; Slicer's are under 1 KiB).

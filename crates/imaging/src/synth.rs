@@ -236,6 +236,27 @@ pub fn paint(volume: &mut Volume, shape: &Shape, value: f32, supersample: usize)
     }
 }
 
+/// Labels `shape` with `value`: every voxel whose centre lies inside takes it (a label map,
+/// no partial volume).
+pub fn label(volume: &mut Volume, shape: &Shape, value: f32) {
+    let Some((lo, hi)) = index_box(volume, shape) else {
+        return;
+    };
+    let prepared = Prepared::new(shape);
+    let m = *volume.lps_from_index();
+    for k in lo[2]..hi[2] {
+        for j in lo[1]..hi[1] {
+            for i in lo[0]..hi[0] {
+                let p = m * nalgebra::Vector4::new(i as f64, j as f64, k as f64, 1.0);
+                if prepared.sdf([p.x, p.y, p.z]) < 0.0 {
+                    let idx = volume.linear_index(i, j, k);
+                    volume.voxels_mut()[idx] = value;
+                }
+            }
+        }
+    }
+}
+
 /// The voxel index range `[lo, hi)` covering the shape's bounds, `None` if outside.
 fn index_box(volume: &Volume, shape: &Shape) -> Option<([usize; 3], [usize; 3])> {
     let (a, b) = shape.bounds_lps_mm();

@@ -73,6 +73,10 @@ pub struct CtSlicePlot {
     pub window_level: f32,
     pub window_width: f32,
     pub lines: Vec<SliceLine>,
+    /// Colours drawn over the image where given (a label map's structures), row 0 first.
+    pub overlay: Vec<Vec<Option<[u8; 3]>>>,
+    /// Legend entries for the overlay's colours.
+    pub swatches: Vec<(String, [u8; 3])>,
     pub x_label: String,
     pub y_label: String,
     /// The figure's width; its height follows from the image's aspect ratio.
@@ -98,6 +102,8 @@ impl CtSlicePlot {
             window_level: 0.0,
             window_width: 2000.0,
             lines: Vec::new(),
+            overlay: Vec::new(),
+            swatches: Vec::new(),
             x_label: "u (mm)".into(),
             y_label: "v (mm)".into(),
             width_px: 800,
@@ -117,6 +123,17 @@ impl CtSlicePlot {
 
     pub fn with_line(mut self, line: SliceLine) -> Self {
         self.lines.push(line);
+        self
+    }
+
+    /// Colours over the image (`None`: the image shows), with a legend entry per name.
+    pub fn with_overlay(
+        mut self,
+        overlay: Vec<Vec<Option<[u8; 3]>>>,
+        swatches: Vec<(String, [u8; 3])>,
+    ) -> Self {
+        self.overlay = overlay;
+        self.swatches = swatches;
         self
     }
 
@@ -166,16 +183,23 @@ impl CtSlicePlot {
         }
     }
 
-    /// Runs of equal grey in row `r`: (first column, last column, grey).
-    fn runs(&self, r: usize) -> Vec<(usize, usize, u8)> {
+    /// Runs of equal colour in row `r`: (first column, last column, colour): the overlay's
+    /// where it has one, else the grey of the intensity.
+    fn runs(&self, r: usize) -> Vec<(usize, usize, [u8; 3])> {
         let (w, _) = self.pixels();
         let row = &self.rows[r];
-        let mut runs: Vec<(usize, usize, u8)> = Vec::new();
+        let over = self.overlay.get(r);
+        let mut runs: Vec<(usize, usize, [u8; 3])> = Vec::new();
         for c in 0..w {
-            let g = row.get(c).map_or(0, |&v| self.grey(v));
+            let colour = over
+                .and_then(|o| o.get(c).copied().flatten())
+                .unwrap_or_else(|| {
+                    let g = row.get(c).map_or(0, |&v| self.grey(v));
+                    [g, g, g]
+                });
             match runs.last_mut() {
-                Some(run) if run.2 == g => run.1 = c,
-                _ => runs.push((c, c, g)),
+                Some(run) if run.2 == colour => run.1 = c,
+                _ => runs.push((c, c, colour)),
             }
         }
         runs
@@ -187,10 +211,10 @@ impl CtSlicePlot {
         let p = self.pixel_size_mm();
         (0..self.pixels().1)
             .flat_map(|r| {
-                self.runs(r).into_iter().map(move |(a, b, g)| {
+                self.runs(r).into_iter().map(move |(a, b, [cr, cg, cb])| {
                     let (x0, x1) = (u0 + p * a as f64, u0 + p * (b + 1) as f64);
                     let (y0, y1) = (v0 + p * r as f64, v0 + p * (r + 1) as f64);
-                    Rectangle::new([(x0, y0), (x1, y1)], RGBColor(g, g, g).filled())
+                    Rectangle::new([(x0, y0), (x1, y1)], RGBColor(cr, cg, cb).filled())
                 })
             })
             .collect()
@@ -252,7 +276,16 @@ impl Figure for CtSlicePlot {
                 });
             chart.draw_series(std::iter::once(Circle::new(to, 4, colour.filled())))?;
         }
-        if self.lines.is_empty() {
+        for (name, [r, g, b]) in &self.swatches {
+            let colour = RGBColor(*r, *g, *b);
+            chart
+                .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())?
+                .label(name.as_str())
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 20, y + 5)], colour.filled())
+                });
+        }
+        if self.lines.is_empty() && self.swatches.is_empty() {
             return Ok(());
         }
         chart
@@ -262,6 +295,35 @@ impl Figure for CtSlicePlot {
             .border_style(BLACK)
             .position(SeriesLabelPosition::UpperRight)
             .draw()?;
+        Ok(())
+    }
+}
+
+/// Slices side by side, each `width_px` wide, as one figure (as high as the highest).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SliceRow {
+    pub panels: Vec<CtSlicePlot>,
+}
+
+impl Figure for SliceRow {
+    fn size(&self) -> (u32, u32) {
+        let w = self.panels.iter().map(|p| p.size().0).sum();
+        let h = self.panels.iter().map(|p| p.size().1).max().unwrap_or(0);
+        (w, h)
+    }
+
+    fn draw<DB: DrawingBackend>(
+        &self,
+        root: &DrawingArea<DB, Shift>,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        root.fill(&WHITE)?;
+        let mut rest = root.clone();
+        for p in &self.panels {
+            let (w, h) = p.size();
+            let (left, right) = rest.split_horizontally(w);
+            p.draw(&left.shrink((0, 0), (w, h)))?;
+            rest = right;
+        }
         Ok(())
     }
 }

@@ -19,7 +19,7 @@ pub mod fonts;
 pub mod strip;
 pub mod timeseries;
 
-pub use ct_slice::{CtSlicePlot, SliceLine};
+pub use ct_slice::{CtSlicePlot, SliceLine, SliceRow};
 pub use deviation::{DeviationPlot, Ellipse, GaussianFit, Histogram};
 pub use figure::{Figure, PlotError, render_rgb, render_svg, save};
 pub use fonts::FONT_FAMILY;
