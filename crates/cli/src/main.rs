@@ -52,6 +52,10 @@ enum Command {
     Study(commands::study::Study),
     /// Replay a recorded control loop from its inputs and compare its commands bit for bit.
     Replay(commands::replay::Args),
+    /// Plan the channel: the straight line to the target that keeps the most clearance from
+    /// the facial nerve, the chorda and their neighbours beyond the predicted error
+    /// (docs/planning.md).
+    Plan(commands::plan::Args),
     /// Drill in real time against real devices, recorded to MCAP (docs/run.md).
     Run(Box<commands::run::Args>),
     /// The paper's figures on the simulated systems (`figure fusion`: Fig. 7), PNG + SVG + CSV.
@@ -75,6 +79,7 @@ fn main() -> ExitCode {
         Command::Replay(a) => commands::replay::run(a),
         Command::Campaign(a) => commands::campaign::run(a),
         Command::Study(s) => commands::study::run(s),
+        Command::Plan(a) => commands::plan::run(a),
         Command::Run(a) => commands::run::run(*a),
         Command::Figure(c) => commands::figure::run(c),
     };

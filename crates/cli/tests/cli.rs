@@ -47,6 +47,7 @@ fn every_command_has_help() {
         vec!["sim", "run", "--help"],
         vec!["figure", "fusion", "--help"],
         vec!["replay", "--help"],
+        vec!["plan", "--help"],
     ] {
         assert!(otodrill(&args).status.success(), "{args:?}");
     }

@@ -335,6 +335,10 @@ fn run_drives_the_simulated_kuka_in_real_time_records_and_streams() {
     assert!(out["stopped_by"].is_null(), "{out:#}\n{sim_err}");
     assert_ne!(out["final_state"], "fault", "{out:#}");
     assert!((out["stop_time_s"].is_null()), "{out:#}");
+    assert_eq!(
+        out["plan_checked"], false,
+        "a plan without a clearance record: {out:#}"
+    );
     assert_eq!(out["recording"], s(&record));
     assert!(
         step_commands(&record) > 10,

@@ -157,6 +157,11 @@ impl DistanceField {
         lerp(y0, y1, frac[2])
     }
 
+    /// Whether `p` lies at the cap or beyond (its distance is only a lower bound there).
+    pub fn beyond_cap(&self, p: &Point3<f64>) -> bool {
+        self.centre_distance_mm(p) >= self.cap_mm - 1e-9
+    }
+
     /// Distance from `p` to the structure's surface, mm (0 inside it).
     pub fn surface_distance_mm(&self, p: &Point3<f64>) -> f64 {
         (self.centre_distance_mm(p) - self.half_voxel_mm).max(0.0)

@@ -152,6 +152,13 @@ pub fn fields(
     Ok((out.into_iter().flatten().collect(), missing))
 }
 
+/// The centroid of the label named `name`, LPS mm.
+pub fn label_centroid(labels: &LabelMap, name: &str) -> Result<Point3<f64>, PlanError> {
+    let v = value_of(labels, name, "the label")?;
+    centroid(&labels.volume, v)
+        .ok_or_else(|| PlanError::Input(format!("the label {name:?} has no voxel")))
+}
+
 /// Plans: the fields, the target, the search, the record. `progress(done, total)` counts the
 /// grid's directions.
 pub fn plan(r: &Request, progress: &dyn Fn(usize, usize)) -> Result<Plan, PlanError> {
@@ -164,11 +171,7 @@ pub fn plan(r: &Request, progress: &dyn Fn(usize, usize)) -> Result<Plan, PlanEr
     }
     let target = match &r.target {
         Target::Point(p) => *p,
-        Target::Label(name) => {
-            let v = value_of(r.labels, name, "the target")?;
-            centroid(&r.labels.volume, v)
-                .ok_or_else(|| PlanError::Input(format!("the target {name:?} has no voxel")))?
-        }
+        Target::Label(name) => label_centroid(r.labels, name)?,
     };
     let region = match &r.entry_region {
         Some(name) => Some(EntryRegion {

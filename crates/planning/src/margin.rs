@@ -3,8 +3,10 @@
 //! contact. From the session's prediction (registration, calibration, tracker, robot: see
 //! `otodrill_session::prediction`) or a fixed radius.
 
+use nalgebra::Matrix2;
 use nalgebra::{Matrix3, Point3};
-use otodrill_session::prediction::{Measured, predict_targets};
+use otodrill_algorithms::prediction::radius_2d;
+use otodrill_session::prediction::{Measured, predict_errors};
 
 use crate::error::PlanError;
 
@@ -32,6 +34,33 @@ pub trait ErrorModel: Sync {
 /// The 2-D 99.9 % radius of an isotropic Gaussian over its per-axis sigma: √(−2 ln 0.001).
 fn radius_999_per_sigma() -> f64 {
     (-2.0 * 0.001f64.ln()).sqrt()
+}
+
+/// Points of the table of [`lateral_radius_999`] over the eigenvalue ratio.
+const RATIO_STEPS: usize = 200;
+
+/// The 99.9 % radius of a 2-D zero-mean Gaussian of covariance `c`: √λ₁ · F(λ₂/λ₁), with F
+/// the radius of the unit-scale Gaussian of that ratio (`radius_2d`), tabulated once over the
+/// ratio and interpolated (within 1e-4 relative): the search asks it thousands of times.
+pub fn lateral_radius_999(c: &Matrix2<f64>) -> f64 {
+    static TABLE: std::sync::OnceLock<Vec<f64>> = std::sync::OnceLock::new();
+    let table = TABLE.get_or_init(|| {
+        (0..=RATIO_STEPS)
+            .map(|k| {
+                let q = k as f64 / RATIO_STEPS as f64;
+                radius_2d(&Matrix2::new(1.0, 0.0, 0.0, q), 0.999).unwrap_or(f64::NAN)
+            })
+            .collect()
+    });
+    let e = c.symmetric_eigenvalues();
+    let (hi, lo) = (e.max().max(0.0), e.min().max(0.0));
+    if hi == 0.0 {
+        return 0.0;
+    }
+    let x = (lo / hi).clamp(0.0, 1.0) * RATIO_STEPS as f64;
+    let k = (x.floor() as usize).min(RATIO_STEPS - 1);
+    let w = x - k as f64;
+    hi.sqrt() * (table[k] * (1.0 - w) + table[k + 1] * w)
 }
 
 /// A margin given in millimetres: the same at every depth, an isotropic error whose 99.9 %
@@ -73,11 +102,12 @@ impl ErrorModel for Predicted {
     ) -> Result<ErrorAt, PlanError> {
         // A line of the channel's direction that ends at `point` (the prediction's "target").
         let from = point - (target - entry);
-        let p = predict_targets(&self.measured, &self.fiducials_img, &[(from, *point)])
+        let p = predict_errors(&self.measured, &self.fiducials_img, &[(from, *point)])
             .map_err(|e| PlanError::Prediction(e.to_string()))?;
+        let e = &p[0].0;
         Ok(ErrorAt {
-            radius_999_mm: p[0].lateral_radius_999_mm,
-            covariance_mm2: p[0].covariance_mm2,
+            radius_999_mm: lateral_radius_999(&e.lateral_covariance_mm2()),
+            covariance_mm2: e.covariance_mm2,
         })
     }
     fn source(&self) -> String {
@@ -138,6 +168,24 @@ impl Profile {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_tabulated_radius_matches_the_exact_one() {
+        for (a, b, c) in [
+            (1.0, 0.0, 1.0),
+            (0.04, 0.01, 0.02),
+            (0.3, -0.05, 0.001),
+            (2.0, 0.0, 0.0),
+        ] {
+            let m = Matrix2::new(a, b, b, c);
+            let exact = radius_2d(&m, 0.999).unwrap();
+            let fast = lateral_radius_999(&m);
+            assert!(
+                (fast - exact).abs() < 1e-4 * exact,
+                "{m}: {fast} vs {exact}"
+            );
+        }
+    }
 
     #[test]
     fn a_fixed_margin_is_its_own_radius() {

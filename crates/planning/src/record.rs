@@ -102,10 +102,10 @@ fn contact_probability(
     for k in 0..=n {
         let t = line.depth_mm * k as f64 / n as f64;
         let p = scene_target + u * t;
-        let d = field.surface_distance_mm(&p);
-        if d >= field.cap_mm() - 1e-9 {
+        if field.beyond_cap(&p) {
             continue;
         }
+        let d = field.surface_distance_mm(&p);
         let Some(away) = field.away_from(&p) else {
             p_max = p_max.max(0.5);
             continue;
@@ -147,7 +147,7 @@ fn recess_width(
                 }
                 _ => false,
             };
-            (opposite && a < nerve.cap_mm() && b < chorda.cap_mm()).then_some(a + b)
+            (opposite && !nerve.beyond_cap(&p) && !chorda.beyond_cap(&p)).then_some(a + b)
         })
         .min_by(f64::total_cmp)
 }

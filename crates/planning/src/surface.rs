@@ -15,8 +15,14 @@ fn value_at(ct: &Volume, p: &Point3<f64>) -> f32 {
     trilinear(ct, &ct.lps_to_index(p)).unwrap_or(-1000.0)
 }
 
+/// Whether `p` lies inside the scanned volume.
+fn scanned(ct: &Volume, p: &Point3<f64>) -> bool {
+    trilinear(ct, &ct.lps_to_index(p)).is_some()
+}
+
 /// The distance from `target` along `outward` to the skull's outer surface, mm: `None` when
-/// the line is still in bone at `max_depth_mm` (the skull does not end within reach).
+/// the line is still in bone at `max_depth_mm` (the skull does not end within reach), or
+/// leaves the scan in bone (the skull goes on beyond it).
 pub fn skull_exit(
     ct: &Volume,
     target: &Point3<f64>,
@@ -45,7 +51,9 @@ pub fn skull_exit(
                     false => air = mid,
                 }
             }
-            return Some(0.5 * (bone + air));
+            let exit = 0.5 * (bone + air);
+            let outside = target + outward.as_ref() * (exit + step);
+            return scanned(ct, &outside).then_some(exit);
         }
         t = inner;
     }

@@ -274,16 +274,14 @@ fn summarise(
     })
 }
 
-/// The predicted error at each trajectory's target. `fiducials_img`: the registration's
-/// fiducials in image coordinates (the points registered, in the order registered: their
-/// count turns the FRE into the FLE); `trajectories_img`: `(entry, target)` per planned
-/// trajectory in image coordinates (any point along it can stand for the target, e.g. where
-/// it crosses a face of the block).
-pub fn predict_targets(
+/// The predicted error at each trajectory's target (see [`predict_targets`]) as its
+/// distribution and each term's RMS, without the radii (each a root-finding): what a search
+/// over many lines needs.
+pub fn predict_errors(
     m: &Measured,
     fiducials_img: &[Point3<f64>],
     trajectories_img: &[(Point3<f64>, Point3<f64>)],
-) -> Result<Vec<TargetPrediction>, PredictionError> {
+) -> Result<Vec<(TargetError, TermRms)>, PredictionError> {
     let fle_mm = fle_from_fre(m.fre_mm, fiducials_img.len())?;
     let [calibration, jitter] = common_terms(m, fle_mm)?;
     trajectories_img
@@ -307,8 +305,25 @@ pub fn predict_targets(
                 tracker_mm: rms(&tracker),
                 robot_mm: rms(&robot),
             };
-            summarise(&TargetError::new(&terms, entry, target)?, *target, t)
+            Ok((TargetError::new(&terms, entry, target)?, t))
         })
+        .collect()
+}
+
+/// The predicted error at each trajectory's target. `fiducials_img`: the registration's
+/// fiducials in image coordinates (the points registered, in the order registered: their
+/// count turns the FRE into the FLE); `trajectories_img`: `(entry, target)` per planned
+/// trajectory in image coordinates (any point along it can stand for the target, e.g. where
+/// it crosses a face of the block).
+pub fn predict_targets(
+    m: &Measured,
+    fiducials_img: &[Point3<f64>],
+    trajectories_img: &[(Point3<f64>, Point3<f64>)],
+) -> Result<Vec<TargetPrediction>, PredictionError> {
+    predict_errors(m, fiducials_img, trajectories_img)?
+        .into_iter()
+        .zip(trajectories_img)
+        .map(|((e, t), (_, target))| summarise(&e, *target, t))
         .collect()
 }
 

@@ -12,6 +12,7 @@ pub mod evaluate;
 pub mod fiducials;
 pub mod figure;
 pub mod jog;
+pub mod plan;
 pub mod register;
 pub mod replay;
 pub mod run;

@@ -15,6 +15,7 @@ use otodrill_algorithms::trajectory::Channel;
 use otodrill_devices::TimeUs;
 use otodrill_drivers::igtl::{IgtlServer, ServerConfig};
 use otodrill_formats::system::SystemConfig;
+use otodrill_planning::record::{check_plan, record_path};
 use otodrill_runtime::connect;
 use otodrill_runtime::cycle::ControlLoop;
 use otodrill_runtime::igtl_stream::{self, IgtlThread, LoopView, StreamStats, Streamed, Watched};
@@ -49,6 +50,11 @@ from the tracker stream: the pointer pivoted in a divot, each fiducial touched (
 and held still for a second, the two bits' balls touched or the detent pivoted on the drill's \
 tip and shaft (docs/run.md).
 
+--plan with a clearance record beside it (<plan>.clearance.json, written by `otodrill plan`): \
+run refuses a plan whose record falls short of its margin, or whose channel is not the \
+trajectory to drill, unless --accept-margin-shortfall; a plan without a record runs, and the \
+summary says \"plan_checked\": false.
+
 --operator script:SPEED_MM_S holds the hold-to-run control from the start at that speed; \
 --operator keyboard reads the terminal (j/down advance, k/up back, held keys repeat; +/- speed; \
 q, Ctrl-C or Ctrl-D stop the robot and end the run).")]
@@ -60,6 +66,9 @@ pub struct Args {
     /// entry, point 1 the target, in image coordinates).
     #[arg(long)]
     plan: PathBuf,
+    /// Drill a plan whose clearance record falls short of its margin.
+    #[arg(long)]
+    accept_margin_shortfall: bool,
     /// The trajectory to drill, by its label (default: the first).
     #[arg(long)]
     trajectory: Option<String>,
@@ -205,6 +214,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     let trajectory = run_inputs::pick_trajectory(&a.plan, a.trajectory.as_deref())?;
     let channel = Channel::new(trajectory.entry_lps_mm, trajectory.target_lps_mm)
         .map_err(|e| anyhow::anyhow!("trajectory {:?}: {e}", trajectory.label))?;
+    let plan_check = check_plan(
+        &a.plan,
+        &trajectory.entry_lps_mm,
+        &trajectory.target_lps_mm,
+        a.accept_margin_shortfall,
+    )?;
+    if !plan_check.plan_checked {
+        eprintln!(
+            "the plan has no clearance record ({}): its margins are not checked",
+            record_path(&a.plan).display()
+        );
+    }
     let (mut plan, given) = run_inputs::setup(
         &a.guided,
         &cfg,
@@ -285,13 +306,10 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     link.finish();
     let finished = recorder.finish();
     let stats = finished.as_ref().ok().copied().unwrap_or_default();
-    output::print(&summary(
-        &s,
-        &lp,
-        (&link, stream),
-        &result,
-        (&recording, stats),
-    ))?;
+    let mut out = summary(&s, &lp, (&link, stream), &result, (&recording, stats));
+    out["plan_checked"] = json!(plan_check.plan_checked);
+    out["plan_margin"] = json!(plan_check);
+    output::print(&out)?;
     finished.context("finishing the recording")?;
     if let Some(e) = &s.record_error {
         bail!("the recording stopped early: {e}");

@@ -52,7 +52,7 @@ pub(super) fn pick_trajectory(plan: &Path, name: Option<&str>) -> anyhow::Result
 }
 
 /// The fiducials of `path`, named by their labels (a markups file) or F1, F2, ...
-fn read_image_fiducials(path: &Path) -> anyhow::Result<Vec<Fiducial>> {
+pub(super) fn read_image_fiducials(path: &Path) -> anyhow::Result<Vec<Fiducial>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
     let fids = if text.trim_start().starts_with('{') {
