@@ -28,7 +28,7 @@ fn colour(s: Structure) -> [u8; 3] {
 }
 
 const PIXEL_MM: f64 = 0.1;
-const MARGIN_MM: f64 = 6.0;
+const MARGIN_MM: f64 = 8.0;
 
 /// The label's structure colour at each pixel of `grid` in `plane`, nearest voxel.
 fn overlay(labels: &LabelMap, plane: &SlicePlane, grid: &SliceGrid) -> Vec<Vec<Option<[u8; 3]>>> {
@@ -61,15 +61,19 @@ fn panel(
     plane: &SlicePlane,
     points: &[Point3<f64>],
     edges: &[(Point3<f64>, Point3<f64>)],
+    legend: bool,
 ) -> Option<CtSlicePlot> {
     let flat: Vec<[f64; 2]> = points.iter().map(|p| plane.project(p)).collect();
     let grid = SliceGrid::around(&flat, MARGIN_MM, PIXEL_MM)?;
     let slice = resample(ct, plane, &grid, -1000.0);
-    let named: Vec<(String, [u8; 3])> = labels
-        .structures()
-        .keys()
-        .map(|s| (s.name().replace('_', " "), colour(*s)))
-        .collect();
+    let named: Vec<(String, [u8; 3])> = match legend {
+        true => labels
+            .structures()
+            .keys()
+            .map(|s| (s.name().replace('_', " "), colour(*s)))
+            .collect(),
+        false => Vec::new(),
+    };
     let mut plot = CtSlicePlot::new(title, slice.rows(), PIXEL_MM)
         .with_origin(grid.centre_mm(0, 0))
         .with_window(400.0, 3000.0)
@@ -77,12 +81,12 @@ fn panel(
         .with_axis_labels("along the channel (mm)", "across (mm)")
         .with_width(640);
     for (k, (a, b)) in edges.iter().enumerate() {
-        let label = if k == 0 { "planned channel" } else { "" };
-        plot = plot.with_line(SliceLine::planned(
-            plane.project(a),
-            plane.project(b),
-            label,
-        ));
+        let label = match k == 0 {
+            true => "planned channel (drill's diameter)",
+            false => "",
+        };
+        let line = SliceLine::planned(plane.project(a), plane.project(b), label).without_marker();
+        plot = plot.with_line(line);
     }
     Some(plot)
 }
@@ -113,14 +117,22 @@ pub fn write(
         let plane = SlicePlane::new(*entry, axis, normal_side)
             .ok_or_else(|| PlanError::Input("a degenerate channel".into()))?;
         let edges = [-r, r].map(|o| (entry + normal_side * o, target + normal_side * o));
-        panels.extend(panel(name, ct, labels, &plane, &[*entry, *target], &edges));
+        panels.extend(panel(
+            name,
+            ct,
+            labels,
+            &plane,
+            &[*entry, *target],
+            &edges,
+            false,
+        ));
     }
     let centre = entry + axis * across_at_mm;
     let plane = SlicePlane::new(centre, side, up)
         .ok_or_else(|| PlanError::Input("a degenerate channel".into()))?;
-    let ring: Vec<Point3<f64>> = (0..=24)
+    let ring: Vec<Point3<f64>> = (0..=48)
         .map(|k| {
-            let a = std::f64::consts::TAU * k as f64 / 24.0;
+            let a = std::f64::consts::TAU * k as f64 / 48.0;
             centre + (side * a.cos() + up * a.sin()) * r
         })
         .collect();
@@ -131,7 +143,7 @@ pub fn write(
         centre + side * 3.0 + up * 3.0,
     ];
     panels.extend(
-        panel(&title, ct, labels, &plane, &corners, &edges)
+        panel(&title, ct, labels, &plane, &corners, &edges, true)
             .map(|p| p.with_axis_labels("across (mm)", "across (mm)")),
     );
     save(&SliceRow { panels }, stem).map_err(|e| file_err(stem, e.to_string()))

@@ -23,7 +23,10 @@ pub struct SliceLine {
     /// Marked with a dot (the target, or the end of the drilled channel).
     pub to_mm: [f64; 2],
     pub colour: [u8; 3],
+    /// In the legend when not empty.
     pub label: String,
+    /// Whether `to` is marked with a dot.
+    pub end_marker: bool,
 }
 
 impl SliceLine {
@@ -38,7 +41,14 @@ impl SliceLine {
             to_mm,
             colour,
             label: label.into(),
+            end_marker: true,
         }
+    }
+
+    /// The same line without the dot at its end (an outline drawn in segments).
+    pub fn without_marker(mut self) -> Self {
+        self.end_marker = false;
+        self
     }
 
     /// A planned trajectory, entry to target, in [`PLANNED_COLOUR`].
@@ -268,13 +278,15 @@ impl Figure for CtSlicePlot {
                 (line.from_mm[0], line.from_mm[1]),
                 (line.to_mm[0], line.to_mm[1]),
             );
-            chart
-                .draw_series(LineSeries::new([from, to], colour.stroke_width(2)))?
-                .label(line.label.as_str())
-                .legend(move |(x, y)| {
+            let series = chart.draw_series(LineSeries::new([from, to], colour.stroke_width(2)))?;
+            if !line.label.is_empty() {
+                series.label(line.label.as_str()).legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
                 });
-            chart.draw_series(std::iter::once(Circle::new(to, 4, colour.filled())))?;
+            }
+            if line.end_marker {
+                chart.draw_series(std::iter::once(Circle::new(to, 4, colour.filled())))?;
+            }
         }
         for (name, [r, g, b]) in &self.swatches {
             let colour = RGBColor(*r, *g, *b);
@@ -285,7 +297,7 @@ impl Figure for CtSlicePlot {
                     Rectangle::new([(x, y - 5), (x + 20, y + 5)], colour.filled())
                 });
         }
-        if self.lines.is_empty() && self.swatches.is_empty() {
+        if self.lines.iter().all(|l| l.label.is_empty()) && self.swatches.is_empty() {
             return Ok(());
         }
         chart
