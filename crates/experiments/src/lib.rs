@@ -12,5 +12,6 @@ pub mod figures;
 pub mod fusion_figure;
 pub mod lateral;
 pub mod parallel;
+pub mod planning;
 pub mod setup;
 pub mod study;

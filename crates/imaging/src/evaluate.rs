@@ -141,7 +141,25 @@ pub fn evaluate(
     sphere_diameter_mm: f64,
     search: &ChannelSearch,
 ) -> Result<Evaluation, ImagingError> {
-    let params = LocaliseParams::new(sphere_diameter_mm);
+    evaluate_with(
+        pre,
+        post,
+        plan,
+        &LocaliseParams::new(sphere_diameter_mm),
+        search,
+    )
+}
+
+/// [`evaluate`] with the spheres looked for as `params` says (a threshold for a material
+/// whose value comes near theirs).
+pub fn evaluate_with(
+    pre: &Volume,
+    post: &Volume,
+    plan: &[Trajectory],
+    params: &LocaliseParams,
+    search: &ChannelSearch,
+) -> Result<Evaluation, ImagingError> {
+    let params = params.clone();
     let pre_s: Vec<Point3<f64>> = find_fiducials(pre, &params)?
         .iter()
         .map(|f| f.position_lps_mm)

@@ -69,6 +69,37 @@ impl Shape {
         }
     }
 
+    /// The shape moved by `t` (its coordinates mapped from its frame into `t`'s target).
+    pub fn placed(&self, t: &nalgebra::Isometry3<f64>) -> Self {
+        match self {
+            Self::Sphere {
+                centre_lps_mm,
+                radius_mm,
+            } => Self::Sphere {
+                centre_lps_mm: t * centre_lps_mm,
+                radius_mm: *radius_mm,
+            },
+            Self::Cylinder {
+                start_lps_mm,
+                end_lps_mm,
+                radius_mm,
+            } => Self::Cylinder {
+                start_lps_mm: t * start_lps_mm,
+                end_lps_mm: t * end_lps_mm,
+                radius_mm: *radius_mm,
+            },
+            Self::Cuboid {
+                centre_lps_mm,
+                half_extent_mm,
+                rotation,
+            } => Self::Cuboid {
+                centre_lps_mm: t * centre_lps_mm,
+                half_extent_mm: *half_extent_mm,
+                rotation: Rotation3::from(t.rotation) * rotation,
+            },
+        }
+    }
+
     /// A box in LPS mm that holds the shape.
     pub fn bounds_lps_mm(&self) -> (Point3<f64>, Point3<f64>) {
         let grow = |a: Point3<f64>, b: Point3<f64>, r: f64| {

@@ -147,7 +147,19 @@ impl Line {
     }
 }
 
-impl Scene<'_> {
+impl<'a> Scene<'a> {
+    /// The same scene about another target.
+    pub fn clone_for(&self, target: Point3<f64>) -> Scene<'a> {
+        Scene {
+            ct: self.ct,
+            fields: self.fields,
+            target,
+            entry_region: self.entry_region,
+            error: self.error,
+            options: self.options.clone(),
+        }
+    }
+
     /// The line from the target in direction `outward`: `None` when it does not leave the skull
     /// within reach or misses the entry region.
     pub fn line(&self, outward: Unit<Vector3<f64>>) -> Result<Option<Line>, PlanError> {

@@ -54,8 +54,37 @@ pub fn scan(
     p: &CtParams,
     seed: u64,
 ) -> Volume {
-    let volume = grid(block, img_t_block, p);
-    let mut v = volume;
+    scan_with(block, &Insert::acrylic(), cuts, img_t_block, p, seed)
+}
+
+/// What the block is made of: its material and the shapes inside it (block frame) with their
+/// CT values, painted in order over the material.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Insert {
+    pub material_hu: f32,
+    pub shapes: Vec<(Shape, f32)>,
+}
+
+impl Insert {
+    /// The acrylic block of sec. 6.3, nothing inside.
+    pub fn acrylic() -> Self {
+        Self {
+            material_hu: ACRYLIC_HU,
+            shapes: Vec::new(),
+        }
+    }
+}
+
+/// [`scan`] of a block of `insert`'s material with its shapes inside.
+pub fn scan_with(
+    block: &Block,
+    insert: &Insert,
+    cuts: &CutRecord,
+    img_t_block: &Isometry3<f64>,
+    p: &CtParams,
+    seed: u64,
+) -> Volume {
+    let mut v = grid(block, img_t_block, p);
     let [lx, ly, lz] = block.size_mm;
     let centre = img_t_block * Point3::new(lx / 2.0, ly / 2.0, -lz / 2.0);
     let rotation = Rotation3::from(img_t_block.rotation);
@@ -66,9 +95,12 @@ pub fn scan(
             half_extent_mm: Vector3::new(lx, ly, lz) / 2.0,
             rotation,
         },
-        ACRYLIC_HU,
+        insert.material_hu,
         3,
     );
+    for (shape, hu) in &insert.shapes {
+        paint(&mut v, &shape.placed(img_t_block), *hu, 2);
+    }
     for seg in segments(cuts) {
         let (a, b) = (img_t_block * seg.0, img_t_block * seg.1);
         paint(
@@ -98,8 +130,8 @@ pub fn scan(
     v
 }
 
-/// An axis-aligned grid in image space covering the placed block with a margin.
-fn grid(block: &Block, img_t_block: &Isometry3<f64>, p: &CtParams) -> Volume {
+/// An axis-aligned grid in image space covering the placed block with a margin (the scan's).
+pub fn grid(block: &Block, img_t_block: &Isometry3<f64>, p: &CtParams) -> Volume {
     let [lx, ly, lz] = block.size_mm;
     let corners = (0..8).map(|c| {
         img_t_block

@@ -23,5 +23,6 @@ pub mod phantom;
 pub mod robot;
 pub mod seam;
 pub mod streams;
+pub mod temporal_bone;
 pub mod tracker;
 pub mod world;
