@@ -20,7 +20,7 @@ use otodrill_planning::margin::Predicted;
 use otodrill_planning::search::{Scene, SearchOptions};
 use otodrill_planning::{LabelMap, Plan, PlanError, Request, Target, plan};
 use otodrill_runtime::procedure::State;
-use otodrill_world::ct::{CtParams, grid, scan_with};
+use otodrill_world::ct::{CtParams, Insert, grid, scan_with};
 use otodrill_world::phantom::absolute_block_from;
 use otodrill_world::seam::SharedWorld;
 use otodrill_world::temporal_bone::{CAST_HU, ENTRY_REGION, TemporalBone};
@@ -186,7 +186,14 @@ pub fn run_planning(
             .phantom()
             .map(|m| m.cuts.clone())
             .unwrap_or_default();
-        let post = scan_with(&block, &insert, &cuts, &placement(-30.0), ct, seed + 1);
+        // The channel is measured in scans of the cast alone: the cochlea's fluid and the
+        // nerve's soft tissue read as void, and would lengthen the channel found.
+        let cast = Insert {
+            material_hu: CAST_HU,
+            shapes: Vec::new(),
+        };
+        let pre = scan_with(&block, &cast, &Default::default(), &pre_pose, ct, seed + 2);
+        let post = scan_with(&block, &cast, &cuts, &placement(-30.0), ct, seed + 1);
         let t = Trajectory {
             label: "plan".into(),
             entry_lps_mm: entry,

@@ -12,6 +12,7 @@ use otodrill_experiments::absolute::{AbsoluteResult, run_absolute};
 use otodrill_experiments::figures::fig12;
 use otodrill_experiments::fusion_figure::{FILE_STEM, write_fusion_figure};
 use otodrill_experiments::lateral::{LateralResult, Pipeline, RunOptions, run_lateral};
+use otodrill_experiments::planning::{PlanningResult, run_planning};
 use otodrill_formats::system::SystemConfig;
 use otodrill_report::{DeviationPlot, Ellipse, save};
 use otodrill_world::ct::CtParams;
@@ -35,6 +36,7 @@ pub(super) struct SystemRows {
     pub(super) result: LateralResult,
     pub(super) faces: Vec<(&'static str, DeviationStats)>,
     pub(super) absolute: Option<AbsoluteResult>,
+    pub(super) planning: Option<PlanningResult>,
 }
 
 pub(super) use otodrill_experiments::study::summary::title;
@@ -85,6 +87,7 @@ pub(super) fn analyse(
         result,
         faces,
         absolute: None,
+        planning: None,
     })
 }
 
@@ -117,6 +120,50 @@ fn absolute(
             .with_context(|| format!("Fig. 12 of {}", t.label))?;
     }
     Ok(a)
+}
+
+/// The planning experiment; its plan, record and figure in `out/planning`.
+fn planning(
+    cfg: &SystemConfig,
+    seed: u64,
+    opts: &RunOptions,
+    out: &Path,
+) -> anyhow::Result<PlanningResult> {
+    let spinner = indicatif::ProgressBar::new_spinner().with_message(format!(
+        "{}: planning in the temporal-bone phantom, drilling, CT",
+        cfg.name
+    ));
+    spinner.enable_steady_tick(std::time::Duration::from_millis(200));
+    let r = run_planning(cfg, seed, opts, &CtParams::default())
+        .with_context(|| format!("the planning experiment on {}", cfg.name))?;
+    spinner.finish_and_clear();
+    let dir = out.join("planning");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let rec = &r.plan.record;
+    let entry = nalgebra::Point3::from(rec.entry_lps_mm);
+    otodrill_formats::markups::write_plan(
+        &dir.join("plan.mrk.json"),
+        &[otodrill_formats::markups::Trajectory {
+            label: "plan".into(),
+            entry_lps_mm: entry,
+            target_lps_mm: r.plan.target,
+        }],
+    )?;
+    otodrill_planning::record::write_record(&dir.join("plan.clearance.json"), rec)?;
+    let at = rec
+        .structures
+        .get(&rec.limiting_structure)
+        .map_or(0.5 * rec.depth_mm, |s| s.at_depth_mm);
+    otodrill_planning::figure::write(
+        &dir.join("plan"),
+        &r.pre,
+        &r.labels,
+        &entry,
+        &r.plan.target,
+        rec.drill_diameter_mm,
+        at,
+    )?;
+    Ok(r)
 }
 
 /// The lateral experiment of one system, with a progress bar.
@@ -156,6 +203,10 @@ pub(super) fn run_systems(
         // The paper ran the absolute experiment on Vanderbilt; one system alone runs both.
         if systems.len() == 1 || cfg.name == "vanderbilt" {
             row.absolute = Some(absolute(cfg, runs.seed, opts, out, runs.write_ct)?);
+            // Beyond the paper: a plan in the temporal-bone phantom, drilled (the main run).
+            if let Some(out) = out {
+                row.planning = Some(planning(cfg, runs.seed, opts, out)?);
+            }
         }
         rows.push(row);
     }
