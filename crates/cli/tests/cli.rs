@@ -638,6 +638,39 @@ fn demo_writes_a_report_with_figures() {
         report["lateral"], *lateral,
         "the first system again at the top level"
     );
+    // Beyond the paper: a plan in the temporal-bone phantom, drilled, its clearance measured.
+    let planning = &report["planning"];
+    for key in [
+        "entry_lps_mm",
+        "min_clearance_mm",
+        "limiting_structure",
+        "margin_ok",
+        "contact_probability",
+    ] {
+        assert!(
+            !planning["record"][key].is_null(),
+            "planning.record.{key}: {planning:#}"
+        );
+    }
+    assert!(
+        planning["planned"]["min_clearance_mm"].as_f64().is_some(),
+        "{planning:#}"
+    );
+    assert!(
+        planning["achieved"]["min_clearance_mm"].as_f64().is_some(),
+        "{planning:#}"
+    );
+    for f in [
+        "plan.mrk.json",
+        "plan.clearance.json",
+        "plan.png",
+        "plan.svg",
+    ] {
+        assert!(
+            dir.path().join("planning").join(f).is_file(),
+            "planning/{f}"
+        );
+    }
     // Where this seed falls among the committed study's seeds, and the prediction's radii.
     let w = &report["within_study"];
     assert_eq!(w["study"], "studies/seeds-1-20/study.json");
