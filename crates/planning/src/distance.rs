@@ -49,9 +49,9 @@ pub fn label_boxes(
         let ijk = [n % nx, (n / nx) % ny, n / (nx * ny)];
         let e = boxes.entry(l).or_insert((0, ijk, ijk));
         e.0 += 1;
-        for a in 0..3 {
-            e.1[a] = e.1[a].min(ijk[a]);
-            e.2[a] = e.2[a].max(ijk[a]);
+        for (a, i) in ijk.iter().enumerate() {
+            e.1[a] = e.1[a].min(*i);
+            e.2[a] = e.2[a].max(*i);
         }
     }
     boxes
@@ -240,12 +240,12 @@ fn envelope(f: &[f64], s: f64, d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
         z[k + 1] = f64::INFINITY;
     }
     let mut k = 0;
-    for q in 0..n {
+    for (q, out) in d.iter_mut().enumerate().take(n) {
         while z[k + 1] < x(q) {
             k += 1;
         }
         let dx = x(q) - x(v[k]);
-        d[q] = dx * dx + f[v[k]];
+        *out = dx * dx + f[v[k]];
     }
 }
 
