@@ -33,6 +33,7 @@ fn scan_and_fiducials(system: &str, dir: &Path) -> (String, Value) {
         "--holes",
         "2",
         "--write-ct",
+        "--no-planning",
         "--out",
         s(dir),
     ]);

@@ -27,7 +27,8 @@ fn colour(s: Structure) -> [u8; 3] {
     }
 }
 
-const PIXEL_MM: f64 = 0.1;
+/// The figure's pixel: finer than a CT's 0.3 mm voxels, coarse enough to draw quickly.
+const PIXEL_MM: f64 = 0.15;
 const MARGIN_MM: f64 = 8.0;
 
 /// The label's structure colour at each pixel of `grid` in `plane`, nearest voxel.

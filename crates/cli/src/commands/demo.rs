@@ -36,6 +36,9 @@ pub struct Args {
     /// Also write the absolute experiment's CT scans (NIfTI, about 100 MB each).
     #[arg(long)]
     pub(super) write_ct: bool,
+    /// Leave out the planning experiment (beyond the paper): the paper's experiments only.
+    #[arg(long)]
+    pub(super) no_planning: bool,
     /// Pace the simulated devices on the wall clock (a demonstration; results as without).
     #[arg(long)]
     pub(super) realtime: bool,
@@ -89,6 +92,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seed: args.seed,
         holes: args.holes,
         write_ct: args.write_ct,
+        planning: !args.no_planning,
         out: args.out.clone(),
     };
     let rows = run_systems(&systems, &runs, &opts, Some(&args.out))?;

@@ -26,6 +26,8 @@ pub(super) struct Runs {
     pub(super) seed: u64,
     pub(super) holes: Option<usize>,
     pub(super) write_ct: bool,
+    /// Run the planning experiment beside the absolute one.
+    pub(super) planning: bool,
     pub(super) out: PathBuf,
 }
 
@@ -204,7 +206,7 @@ pub(super) fn run_systems(
         if systems.len() == 1 || cfg.name == "vanderbilt" {
             row.absolute = Some(absolute(cfg, runs.seed, opts, out, runs.write_ct)?);
             // Beyond the paper: a plan in the temporal-bone phantom, drilled (the main run).
-            if let Some(out) = out {
+            if let Some(out) = out.filter(|_| runs.planning) {
                 row.planning = Some(planning(cfg, runs.seed, opts, out)?);
             }
         }
