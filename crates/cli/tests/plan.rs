@@ -68,26 +68,33 @@ fn scene(dir: &Path) {
     std::fs::write(dir.join("labels.seg.nrrd"), bytes).unwrap();
 }
 
+/// `otodrill plan` on the scene in `dir` with `target` and `margin`, the plan to `out`.
+fn plan_args(dir: &Path, target: &str, margin: &str, out: &Path) -> Vec<String> {
+    let ct = dir.join("ct.nii.gz");
+    let labels = dir.join("labels.seg.nrrd");
+    [
+        "plan",
+        "--ct",
+        s(&ct),
+        "--labels",
+        s(&labels),
+        "--target",
+        target,
+        "--margin-mm",
+        margin,
+        "--out",
+        s(out),
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
 #[test]
 fn plan_prints_the_record_writes_the_plan_and_run_checks_its_margin() {
     let dir = tempfile::tempdir().unwrap();
     scene(dir.path());
     let out_plan = dir.path().join("plan.mrk.json");
-    let args = |margin: &str| {
-        vec![
-            "plan".to_string(),
-            "--ct".into(),
-            s(&dir.path().join("ct.nii.gz")).into(),
-            "--labels".into(),
-            s(&dir.path().join("labels.seg.nrrd")).into(),
-            "--target".into(),
-            "round window".into(),
-            "--margin-mm".into(),
-            margin.into(),
-            "--out".into(),
-            s(&out_plan).into(),
-        ]
-    };
+    let args = |margin: &str| plan_args(dir.path(), "round window", margin, &out_plan);
     let a: Vec<String> = args("0.1");
     let r = ok_json(&a.iter().map(String::as_str).collect::<Vec<_>>());
     for key in [
@@ -154,21 +161,8 @@ fn plan_prints_the_record_writes_the_plan_and_run_checks_its_margin() {
 fn plan_refuses_bad_input_clearly() {
     let dir = tempfile::tempdir().unwrap();
     scene(dir.path());
-    let base = |target: &str, margin: &str| {
-        vec![
-            "plan".to_string(),
-            "--ct".into(),
-            s(&dir.path().join("ct.nii.gz")).into(),
-            "--labels".into(),
-            s(&dir.path().join("labels.seg.nrrd")).into(),
-            "--target".into(),
-            target.into(),
-            "--margin-mm".into(),
-            margin.into(),
-            "--out".into(),
-            s(&dir.path().join("p.mrk.json")).into(),
-        ]
-    };
+    let out = dir.path().join("p.mrk.json");
+    let base = |target: &str, margin: &str| plan_args(dir.path(), target, margin, &out);
     let check = |a: Vec<String>, needle: &str| {
         fails_with(&a.iter().map(String::as_str).collect::<Vec<_>>(), needle)
     };
