@@ -64,6 +64,45 @@ pub struct Plan {
     pub directions: usize,
 }
 
+impl Plan {
+    /// Writes the plan (`out`, a 3D Slicer markups file with one Line), its record beside it
+    /// ([`record::record_path`]) and the figure (`<plan>.png` / `.svg`, across the channel where
+    /// the limiting structure comes closest); returns the record's and the figure's paths.
+    pub fn write(
+        &self,
+        out: &std::path::Path,
+        ct: &Volume,
+        labels: &LabelMap,
+    ) -> Result<(std::path::PathBuf, [std::path::PathBuf; 2]), PlanError> {
+        let r = &self.record;
+        let entry = Point3::from(r.entry_lps_mm);
+        let trajectory = otodrill_formats::markups::Trajectory {
+            label: "plan".into(),
+            entry_lps_mm: entry,
+            target_lps_mm: self.target,
+        };
+        otodrill_formats::markups::write_plan(out, &[trajectory])
+            .map_err(|e| error::file_err(out, e.to_string()))?;
+        let record = record::record_path(out);
+        record::write_record(&record, r)?;
+        let across = r
+            .structures
+            .get(&r.limiting_structure)
+            .map_or(0.5 * r.depth_mm, |s| s.at_depth_mm);
+        let stem = record::plan_stem(out);
+        let figures = figure::write(
+            &stem,
+            ct,
+            labels,
+            &entry,
+            &self.target,
+            r.drill_diameter_mm,
+            across,
+        )?;
+        Ok((record, figures))
+    }
+}
+
 /// What to plan in and how.
 pub struct Request<'a> {
     pub ct: &'a Volume,
@@ -189,8 +228,7 @@ pub fn plan(r: &Request, progress: &dyn Fn(usize, usize)) -> Result<Plan, PlanEr
         error: r.error,
         options: o.clone(),
     };
-    let lines = scene.search(progress)?;
-    let directions = scene.grid_len();
+    let (lines, directions) = scene.search(progress)?;
     let mut record = PlanRecord::of(
         &target,
         &lines,

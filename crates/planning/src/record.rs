@@ -241,12 +241,19 @@ impl PlanRecord {
 /// Where a plan's record lives: `<plan>.clearance.json` beside `plan.mrk.json`
 /// (`<plan>` the plan's name without `.mrk.json` or `.json`).
 pub fn record_path(plan: &Path) -> PathBuf {
+    let mut name = plan_stem(plan).into_os_string();
+    name.push(".clearance.json");
+    PathBuf::from(name)
+}
+
+/// The plan's path without `.mrk.json` or `.json`: the stem its record and figure share.
+pub fn plan_stem(plan: &Path) -> PathBuf {
     let name = plan.file_name().and_then(|n| n.to_str()).unwrap_or("plan");
     let stem = [".mrk.json", ".json"]
         .iter()
         .find_map(|e| name.strip_suffix(e))
         .unwrap_or(name);
-    plan.with_file_name(format!("{stem}.clearance.json"))
+    plan.with_file_name(stem)
 }
 
 pub fn write_record(path: &Path, record: &PlanRecord) -> Result<(), PlanError> {

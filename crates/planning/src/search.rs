@@ -233,11 +233,6 @@ impl<'a> Scene<'a> {
             .collect()
     }
 
-    /// How many directions the grid holds.
-    pub fn grid_len(&self) -> usize {
-        self.grid().len()
-    }
-
     /// Refines `start` by a pattern search on the sphere: steps in four directions of its
     /// tangent plane, halved when none improves.
     fn refine(&self, start: Line) -> Result<Line, PlanError> {
@@ -279,8 +274,9 @@ impl<'a> Scene<'a> {
     }
 
     /// The best line and the best distinct others (at least `separation_deg` from it and from
-    /// each other), best first. `progress(done, total)` counts the grid's directions.
-    pub fn search(&self, progress: &dyn Fn(usize, usize)) -> Result<Vec<Line>, PlanError> {
+    /// each other), best first, and how many directions the grid held. `progress(done, total)`
+    /// counts the grid's directions.
+    pub fn search(&self, progress: &dyn Fn(usize, usize)) -> Result<(Vec<Line>, usize), PlanError> {
         let grid = self.grid();
         let mut scored = Vec::new();
         for (k, d) in grid.iter().enumerate() {
@@ -338,6 +334,6 @@ impl<'a> Scene<'a> {
         }
         refined.sort_by(|a, b| b.score().total_cmp(&a.score()));
         refined.truncate(self.options.runners_up + 1);
-        Ok(refined)
+        Ok((refined, grid.len()))
     }
 }

@@ -141,30 +141,8 @@ fn planning(
     spinner.finish_and_clear();
     let dir = out.join("planning");
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let rec = &r.plan.record;
-    let entry = nalgebra::Point3::from(rec.entry_lps_mm);
-    otodrill_formats::markups::write_plan(
-        &dir.join("plan.mrk.json"),
-        &[otodrill_formats::markups::Trajectory {
-            label: "plan".into(),
-            entry_lps_mm: entry,
-            target_lps_mm: r.plan.target,
-        }],
-    )?;
-    otodrill_planning::record::write_record(&dir.join("plan.clearance.json"), rec)?;
-    let at = rec
-        .structures
-        .get(&rec.limiting_structure)
-        .map_or(0.5 * rec.depth_mm, |s| s.at_depth_mm);
-    otodrill_planning::figure::write(
-        &dir.join("plan"),
-        &r.pre,
-        &r.labels,
-        &entry,
-        &r.plan.target,
-        rec.drill_diameter_mm,
-        at,
-    )?;
+    r.plan
+        .write(&dir.join("plan.mrk.json"), &r.pre, &r.labels)?;
     Ok(r)
 }
 

@@ -4,17 +4,15 @@
 //! Writes the plan (a 3D Slicer Line), its record `<plan>.clearance.json` and a figure
 //! `<plan>.png` / `.svg`; prints the record.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use nalgebra::Point3;
-use otodrill_formats::markups::{Trajectory, write_plan};
 use otodrill_formats::setup::{read_calibrations, read_registration};
 use otodrill_formats::system::SystemConfig;
 use otodrill_imaging::localise::{LocaliseParams, find_fiducials};
 use otodrill_planning::margin::{ErrorModel, FixedMargin, Known, expected};
-use otodrill_planning::record::{record_path, write_record};
-use otodrill_planning::{Request, SearchOptions, Target, figure, plan, read_labels};
+use otodrill_planning::{Request, SearchOptions, Target, plan, read_labels};
 use serde_json::json;
 
 use super::run_inputs::read_image_fiducials;
@@ -156,15 +154,6 @@ fn rough_target(t: &Target, labels: &otodrill_planning::LabelMap) -> anyhow::Res
     })
 }
 
-fn stem_of(plan: &Path) -> PathBuf {
-    let name = plan.file_name().and_then(|n| n.to_str()).unwrap_or("plan");
-    let stem = [".mrk.json", ".json"]
-        .iter()
-        .find_map(|e| name.strip_suffix(e))
-        .unwrap_or(name);
-    plan.with_file_name(stem)
-}
-
 pub fn run(a: Args) -> anyhow::Result<()> {
     let started = std::time::Instant::now();
     let ct = otodrill_imaging::read_volume(&a.ct)
@@ -196,32 +185,8 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         bar.set_position(done as u64);
     })?;
     bar.finish_and_clear();
+    let (record, figures) = p.write(&a.out, &ct, &labels)?;
     let r = &p.record;
-    let entry = Point3::from(r.entry_lps_mm);
-    write_plan(
-        &a.out,
-        &[Trajectory {
-            label: "plan".into(),
-            entry_lps_mm: entry,
-            target_lps_mm: p.target,
-        }],
-    )
-    .with_context(|| format!("writing the plan {}", a.out.display()))?;
-    let record = record_path(&a.out);
-    write_record(&record, r)?;
-    let limiting_depth = r
-        .structures
-        .get(&r.limiting_structure)
-        .map_or(0.5 * r.depth_mm, |s| s.at_depth_mm);
-    let figures = figure::write(
-        &stem_of(&a.out),
-        &ct,
-        &labels,
-        &entry,
-        &p.target,
-        r.drill_diameter_mm,
-        limiting_depth,
-    )?;
     let mut out = serde_json::to_value(r)?;
     out["plan"] = json!(a.out.display().to_string());
     out["record"] = json!(record.display().to_string());
