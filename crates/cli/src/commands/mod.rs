@@ -4,6 +4,7 @@ pub mod calibrate;
 pub mod calibrate_inputs;
 pub mod campaign;
 pub mod demo;
+pub mod demo_planning;
 pub mod demo_rank;
 pub mod demo_report;
 pub mod demo_runs;
